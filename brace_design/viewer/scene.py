@@ -1,0 +1,588 @@
+"""Pure scene description of a brace for the viewer: frozen primitives, no server, no I/O.
+
+Everything here is SI (m, rad) in the **patient frame P** (x = patient's right, y anterior, z up;
+origin at the pelvic ring centre). The viser adapter (:mod:`brace_design.viewer.app`) only turns
+these primitives into scene nodes; the logic lives here so it is unit-testable without a server.
+
+Two layers:
+
+* :func:`build_scene` -> :class:`Scene`: the static parts (scan, rings, mounts) as meshes whose
+  vertices are in P **at the home pose**, each ``attached_to`` the ring that carries it
+  (``"patient"`` = never moves), plus the ring frames and the legs at the home pose.
+* :func:`pose_view` -> :class:`PoseView`: for ring poses of the mid and upper rings, the rigid
+  motion of every ring's meshes from home (``ring_delta``), the 12 legs as cylinders between their
+  joint centres, the joint markers, leg-leg clearance markers, and the engine's figures (lengths
+  by the kinematics engine's IK, stroke margins, U-joint bends, leg-leg clearance, violations).
+
+Poses come from sliders as task-space displacements of each module (``BracePose.from_displacements``,
+the composition of :func:`brace_design.kinematics.taskspace.displaced_pose`) or from a SimLog's
+ring poses (``BracePose(T_P_mid, T_P_upper)``).
+
+Colours (RGB 0-255): a leg is red when out of its stroke, amber within ``STROKE_WARN`` (5 mm) of an
+end, green otherwise; a joint marker the same against the U-joint bend limit (amber within 5 deg);
+a clearance marker joins the closest points of two actuator bodies closer than ``CLEARANCE_WARN``
+(5 mm; red when they overlap).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..kinematics import BraceKinematics, check_interference, leg_segments, matrix_to_pose
+from ..kinematics.interference import LEG_PAIRS
+from ..kinematics.metrics import stroke_margin
+from ..kinematics.taskspace import displaced_pose
+from ..model import MODULE_NAMES, RING_LEVELS, BraceDesign, Ring
+
+__all__ = ["GREEN", "AMBER", "RED", "STROKE_WARN", "BEND_WARN", "CLEARANCE_WARN",
+           "MeshPrim", "PointsPrim", "CylinderPrim", "SpherePrim", "SegmentsPrim", "FramePrim",
+           "BracePose", "PoseView", "Scene", "ScanGeometry", "KitMesh",
+           "build_scene", "pose_view", "ring_band_mesh", "status_colour", "leg_status",
+           "slider_ranges", "jump_targets", "z_to_wxyz", "matrix_to_wxyz", "closest_points"]
+
+RGB = tuple[int, int, int]
+GREEN: RGB = (46, 160, 67)
+AMBER: RGB = (240, 160, 0)
+RED: RGB = (215, 38, 38)
+SCAN_COLOUR: RGB = (225, 190, 160)
+RING_COLOURS: dict[str, RGB] = {"pelvic": (76, 114, 176), "mid": (85, 168, 104), "upper": (196, 78, 82)}
+MOUNT_COLOUR: RGB = (221, 132, 82)
+
+STROKE_WARN = 0.005                 #: m, amber when a leg is closer than this to a stroke end
+BEND_WARN = float(np.deg2rad(5.0))  #: rad, amber when a U-joint is within this of its limit
+CLEARANCE_WARN = 0.005              #: m, show a marker when two bodies are closer than this
+ROD_RADIUS = 0.003                  #: m, radius of the thin joint-to-joint rod cylinder
+JOINT_RADIUS = 0.006                #: m, radius of a joint marker sphere
+
+
+def _ro(a, dtype=float) -> np.ndarray:
+    a = np.array(a, dtype=dtype, copy=True)
+    a.setflags(write=False)
+    return a
+
+
+# ---------------------------------------------------------------------------------- primitives
+@dataclass(frozen=True, eq=False)
+class MeshPrim:
+    """A triangle mesh. vertices (V, 3) m in P at the home pose; faces (F, 3) int.
+    attached_to: ``"patient"`` (static) or a ring level whose motion it follows.
+    kind: ``"scan"``, ``"ring"`` or ``"mount"``; opacity in (0, 1]."""
+
+    name: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    color: RGB
+    kind: str
+    attached_to: str = "patient"
+    opacity: float = 1.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "vertices", _ro(self.vertices))
+        object.__setattr__(self, "faces", _ro(self.faces, np.int64))
+
+
+@dataclass(frozen=True, eq=False)
+class PointsPrim:
+    """A point cloud (a scan without faces): points (N, 3) m in P; point_size m."""
+
+    name: str
+    points: np.ndarray
+    color: RGB
+    kind: str = "scan"
+    attached_to: str = "patient"
+    point_size: float = 0.002
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "points", _ro(self.points))
+
+
+@dataclass(frozen=True, eq=False)
+class CylinderPrim:
+    """A cylinder from ``start`` to ``end`` ((3,) m in P) of ``radius`` m.
+    kind: ``"rod"`` (joint centre to joint centre) or ``"body"`` (the actuator body the leg-leg
+    check models: the leg axis less ``joint_extra / 2`` at each end, diameter ``body_diameter``).
+    leg: brace leg index 0-11."""
+
+    name: str
+    start: np.ndarray
+    end: np.ndarray
+    radius: float
+    color: RGB
+    kind: str
+    leg: int
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "start", _ro(self.start))
+        object.__setattr__(self, "end", _ro(self.end))
+
+    @property
+    def length(self) -> float:
+        return float(np.linalg.norm(self.end - self.start))
+
+    @property
+    def midpoint(self) -> np.ndarray:
+        return 0.5 * (self.start + self.end)
+
+    @property
+    def wxyz(self) -> np.ndarray:
+        """(4,) unit quaternion (w, x, y, z) turning +z onto the cylinder axis."""
+        return z_to_wxyz(self.end - self.start)
+
+
+@dataclass(frozen=True, eq=False)
+class SpherePrim:
+    """A joint marker: centre (3,) m in P, radius m; end ``"base"``/``"platform"``, leg 0-11."""
+
+    name: str
+    centre: np.ndarray
+    radius: float
+    color: RGB
+    leg: int
+    end: str
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "centre", _ro(self.centre))
+
+
+@dataclass(frozen=True, eq=False)
+class SegmentsPrim:
+    """Line segments: points (N, 2, 3) m in P, colors (N, 3) uint8; labels (N,) text."""
+
+    name: str
+    points: np.ndarray
+    colors: np.ndarray
+    labels: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "points", _ro(np.reshape(self.points, (-1, 2, 3))))
+        object.__setattr__(self, "colors", _ro(np.reshape(self.colors, (-1, 3)), np.uint8))
+
+
+@dataclass(frozen=True, eq=False)
+class FramePrim:
+    """A coordinate frame: T (4, 4), the ring's ``T_PR`` in P; attached_to its ring level (moves
+    with ``PoseView.ring_delta``, so in the world it is ``PoseView.ring_T``)."""
+
+    name: str
+    T: np.ndarray
+    attached_to: str
+    axes_length: float = 0.05
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "T", _ro(self.T))
+
+
+# ---------------------------------------------------------------------------------- inputs
+@dataclass(frozen=True, eq=False)
+class ScanGeometry:
+    """A torso scan already mapped into P: vertices (V, 3) m, faces (F, 3) int or None (points).
+    source: the file it came from (for the summary)."""
+
+    vertices: np.ndarray
+    faces: np.ndarray | None
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "vertices", _ro(self.vertices))
+        if self.faces is not None:
+            object.__setattr__(self, "faces", _ro(self.faces, np.int64))
+
+
+@dataclass(frozen=True, eq=False)
+class KitMesh:
+    """One printed part of a kit in P at the home pose: vertices (V, 3) m, faces (F, 3).
+    kind ``"ring"``/``"mount"``; ring: the level it sits on."""
+
+    name: str
+    kind: str
+    ring: str
+    vertices: np.ndarray
+    faces: np.ndarray
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "vertices", _ro(self.vertices))
+        object.__setattr__(self, "faces", _ro(self.faces, np.int64))
+
+
+# ---------------------------------------------------------------------------------- helpers
+def z_to_wxyz(d: np.ndarray) -> np.ndarray:
+    """(4,) quaternion (w, x, y, z) of the shortest rotation taking +z onto direction ``d`` (3,)."""
+    d = np.asarray(d, float)
+    n = np.linalg.norm(d)
+    if not n > 0:
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    u = d / n
+    q = np.array([1.0 + u[2], -u[1], u[0], 0.0])
+    qn = np.linalg.norm(q)
+    if qn < 1e-9:                       # d = -z: half turn about x
+        return np.array([0.0, 1.0, 0.0, 0.0])
+    return q / qn
+
+
+def matrix_to_wxyz(R: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation -> (4,) quaternion (w, x, y, z), w >= 0."""
+    from scipy.spatial.transform import Rotation
+
+    x, y, z, w = Rotation.from_matrix(np.asarray(R, float)).as_quat()
+    q = np.array([w, x, y, z])
+    return q if w >= 0 else -q
+
+
+def status_colour(margin: np.ndarray | float, warn: float) -> list[RGB]:
+    """Colour per margin (any shape, flattened): RED < 0 <= AMBER < warn <= GREEN."""
+    m = np.atleast_1d(np.asarray(margin, float)).ravel()
+    return [RED if v < 0 else AMBER if v < warn else GREEN for v in m]
+
+
+def leg_status(margin: np.ndarray | float, warn: float = STROKE_WARN) -> list[str]:
+    """``"out"`` (margin < 0), ``"warn"`` (< warn) or ``"ok"`` per margin (m)."""
+    m = np.atleast_1d(np.asarray(margin, float)).ravel()
+    return ["out" if v < 0 else "warn" if v < warn else "ok" for v in m]
+
+
+def closest_points(P0, P1, Q0, Q1, iterations: int = 60) -> tuple[np.ndarray, np.ndarray]:
+    """Closest points of segments [P0, P1] and [Q0, Q1], all (..., 3) -> ((..., 3), (..., 3)).
+
+    The distance from P(s) to the segment Q is convex in s, so a golden-section search over
+    s in [0, 1] with the exact point-segment projection converges to the minimum (the marker
+    only needs sub-micrometre accuracy; the engine's ``segment_distance`` gives the figure)."""
+    P0, P1, Q0, Q1 = (np.asarray(x, float) for x in (P0, P1, Q0, Q1))
+    dQ = Q1 - Q0
+    eQ = np.einsum("...i,...i->...", dQ, dQ)
+
+    def on_q(X):
+        t = np.einsum("...i,...i->...", X - Q0, dQ) / np.where(eQ > 0, eQ, 1.0)
+        t = np.clip(np.where(eQ > 0, t, 0.0), 0.0, 1.0)
+        return Q0 + t[..., None] * dQ
+
+    def f(s):
+        X = P0 + s[..., None] * (P1 - P0)
+        return np.linalg.norm(X - on_q(X), axis=-1)
+
+    g = (np.sqrt(5.0) - 1) / 2
+    shape = np.broadcast_shapes(P0.shape, Q0.shape)[:-1]
+    lo, hi = np.zeros(shape), np.ones(shape)
+    for _ in range(iterations):
+        a, b = hi - g * (hi - lo), lo + g * (hi - lo)
+        left = f(a) <= f(b)
+        hi = np.where(left, b, hi)
+        lo = np.where(left, lo, a)
+    s = 0.5 * (lo + hi)
+    X = P0 + s[..., None] * (P1 - P0)
+    return X, on_q(X)
+
+
+def ring_band_mesh(ring: Ring, n: int = 180) -> tuple[np.ndarray, np.ndarray]:
+    """The ring's band as a closed tube (stand-in when no kit is given): inner ellipse
+    (``a``, ``b``) to its offset by ``thickness``, ``band_width`` tall. Returns vertices
+    (4 n, 3) m in P and faces (8 n, 3), outward-facing."""
+    th = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    h = ring.band_width / 2
+    # section corners, counter-clockwise seen along the tangent: inner-low, outer-low, outer-high, inner-high
+    corners = [(0.0, -h), (ring.thickness, -h), (ring.thickness, h), (0.0, h)]
+    V = np.concatenate([ring.point(th, r, dz) for r, dz in corners])       # (4n, 3) ring frame
+    V = V @ ring.R_PR.T + ring.p_PR
+    F = []
+    i = np.arange(n)
+    j = (i + 1) % n
+    for c in range(4):
+        c2 = (c + 1) % 4
+        a0, a1, b0, b1 = c * n + i, c * n + j, c2 * n + i, c2 * n + j
+        F.append(np.stack([a0, b0, a1], 1))
+        F.append(np.stack([a1, b0, b1], 1))
+    F = np.concatenate(F)
+    # orient outward: flip if the signed volume is negative
+    tri = V[F]
+    vol = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6
+    if vol < 0:
+        F = F[:, ::-1]
+    return V, F
+
+
+# ---------------------------------------------------------------------------------- poses
+@dataclass(frozen=True, eq=False)
+class BracePose:
+    """Ring poses the viewer shows: T_P_mid, T_P_upper (4, 4) in P (the pelvic ring is fixed)."""
+
+    T_P_mid: np.ndarray
+    T_P_upper: np.ndarray
+
+    def __post_init__(self) -> None:
+        for nm in ("T_P_mid", "T_P_upper"):
+            T = np.asarray(getattr(self, nm), float)
+            if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+                raise ValueError(f"{nm} must be a finite (4, 4) transform")
+            object.__setattr__(self, nm, _ro(T))
+
+    @classmethod
+    def home(cls, design: BraceDesign) -> "BracePose":
+        return cls(*BraceKinematics.from_design(design).home_ring_poses())
+
+    @classmethod
+    def from_displacements(cls, design: BraceDesign, q_lower=None, q_upper=None) -> "BracePose":
+        """Task-space displacements (6,) ``[x, y, z, rx, ry, rz]`` (m, rad) of each module's upper
+        ring from its home pose (``displaced_pose``: translation in the module's lower ring frame,
+        rotation about the upper ring's origin); the upper module rides on the mid ring."""
+        q_lo = np.zeros(6) if q_lower is None else np.asarray(q_lower, float)
+        q_up = np.zeros(6) if q_upper is None else np.asarray(q_upper, float)
+        bk = BraceKinematics.from_design(design)
+        T_lo = displaced_pose(design.lower.T_home, q_lo)
+        T_up = displaced_pose(design.upper.T_home, q_up)
+        return cls(*bk.ring_poses(T_lo, T_up))
+
+    def displacements(self, design: BraceDesign) -> tuple[np.ndarray, np.ndarray]:
+        """Inverse of :meth:`from_displacements`: (q_lower (6,), q_upper (6,)) in m, rad."""
+        bk = BraceKinematics.from_design(design)
+        out = []
+        for geom, T in zip((design.lower, design.upper), bk.module_poses(self.T_P_mid, self.T_P_upper)):
+            T0 = np.asarray(geom.T_home)
+            q = np.empty(6)
+            q[:3] = T[:3, 3] - T0[:3, 3]
+            D = np.eye(4)
+            D[:3, :3] = T[:3, :3] @ T0[:3, :3].T
+            q[3:] = matrix_to_pose(D)[3:]
+            out.append(q)
+        return out[0], out[1]
+
+
+def _joint_centres(design: BraceDesign, pose: BracePose) -> tuple[np.ndarray, np.ndarray]:
+    """(12, 3) base and platform joint centres in P for ring poses ``pose``."""
+    T = {"pelvic": design.rings.pelvic.T_PR, "mid": np.asarray(pose.T_P_mid),
+         "upper": np.asarray(pose.T_P_upper)}
+    a, b = [], []
+    for geom, (lo, up) in ((design.lower, ("pelvic", "mid")), (design.upper, ("mid", "upper"))):
+        a.append(geom.p_base @ T[lo][:3, :3].T + T[lo][:3, 3])
+        b.append(geom.p_platform @ T[up][:3, :3].T + T[up][:3, 3])
+    return np.concatenate(a), np.concatenate(b)
+
+
+@dataclass(frozen=True, eq=False)
+class PoseView:
+    """What the viewer shows for one pose (all SI, P frame unless noted).
+
+    ring_T: level -> (4, 4) ring frame in P. ring_delta: level -> (4, 4) rigid motion taking the
+    ring's meshes (placed at the ring's ``T_PR``) to this pose (``ring_T[lvl] @ inv(T_PR)``;
+    identity at home when the modules' ``T_home`` agree with the rings, as designs do).
+    L: (12,) leg lengths by the engine's IK (m); stroke_margin: (12,) ``min(L - L_min, L_max - L)``.
+    leg_state: (12,) ``"ok"``/``"warn"``/``"out"``. bend: (12, 2) U-joint bend (rad) at base and
+    platform; bend_limit: (12,). clearance: (2, 15) body-to-body clearance (m, axis distance minus
+    ``body_diameter``) of the pairs ``LEG_PAIRS`` per module (< 0 = bodies overlap).
+    legs: 12 rods + 12 bodies; joints: 24 spheres; markers: clearance segments (may be empty).
+    violations: one line per violated constraint (mm, deg).
+    """
+
+    pose: BracePose
+    ring_T: dict
+    ring_delta: dict
+    L: np.ndarray
+    stroke_margin: np.ndarray
+    leg_state: tuple[str, ...]
+    bend: np.ndarray
+    bend_limit: np.ndarray
+    clearance: np.ndarray
+    legs: tuple[CylinderPrim, ...]
+    joints: tuple[SpherePrim, ...]
+    markers: SegmentsPrim
+    violations: tuple[str, ...]
+
+    @property
+    def ok(self) -> bool:
+        return not self.violations
+
+
+def _leg_label(k: int) -> str:
+    return f"{MODULE_NAMES[k // 6]} leg {k % 6}"
+
+
+def pose_view(design: BraceDesign, pose: BracePose | None = None) -> PoseView:
+    """Legs, joints, clearance markers and the engine's checks for ``pose`` (default: home)."""
+    pose = pose or BracePose.home(design)
+    bk = BraceKinematics.from_design(design)
+    T_pel = np.asarray(design.rings.pelvic.T_PR)
+    ring_T = {"pelvic": T_pel, "mid": np.asarray(pose.T_P_mid), "upper": np.asarray(pose.T_P_upper)}
+    # meshes are placed with the rings' own frames (kit parts use T_patient_from_ring = T_PR)
+    ring_delta = {lvl: ring_T[lvl] @ np.linalg.inv(design.rings[lvl].T_PR) for lvl in RING_LEVELS}
+
+    L = np.asarray(bk.leg_lengths(pose.T_P_mid, pose.T_P_upper), float)          # engine IK
+    geoms = (design.lower, design.upper)
+    L_min = np.repeat([g.actuator.L_min for g in geoms], 6)
+    L_max = np.repeat([g.actuator.L_max for g in geoms], 6)
+    margin = np.concatenate([stroke_margin(L[6 * m:6 * m + 6], L_min[6 * m], L_max[6 * m])
+                             for m in range(2)])
+    states = tuple(leg_status(margin))
+    colours = status_colour(margin, STROKE_WARN)
+
+    T_mod = bk.module_poses(pose.T_P_mid, pose.T_P_upper)
+    T_lower_ring = (T_pel, np.asarray(pose.T_P_mid))
+    a, b = _joint_centres(design, pose)
+    bend = np.zeros((12, 2))
+    clearance = np.zeros((2, 15))
+    bodies_S, bodies_E = np.zeros((12, 3)), np.zeros((12, 3))
+    for m, (geom, T) in enumerate(zip(geoms, T_mod)):
+        rep = check_interference(geom, T[None])
+        bend[6 * m:6 * m + 6, 0] = rep.bend_base[0]
+        bend[6 * m:6 * m + 6, 1] = rep.bend_platform[0]
+        clearance[m] = rep.leg_leg[0] - geom.actuator.body_diameter
+        S, E = leg_segments(geom, T[None])
+        Tl = T_lower_ring[m]
+        bodies_S[6 * m:6 * m + 6] = S[0] @ Tl[:3, :3].T + Tl[:3, 3]
+        bodies_E[6 * m:6 * m + 6] = E[0] @ Tl[:3, :3].T + Tl[:3, 3]
+    bend_limit = np.repeat([g.bend_limit for g in geoms], 6)
+
+    legs = []
+    for k in range(12):
+        legs.append(CylinderPrim(f"/legs/rod_{k:02d}", a[k], b[k], ROD_RADIUS, colours[k], "rod", k))
+    for k in range(12):
+        D = geoms[k // 6].actuator.body_diameter
+        legs.append(CylinderPrim(f"/legs/body_{k:02d}", bodies_S[k], bodies_E[k], D / 2,
+                                 colours[k], "body", k))
+    joints = []
+    for k in range(12):
+        for e, (c, ang) in enumerate(((a[k], bend[k, 0]), (b[k], bend[k, 1]))):
+            end = ("base", "platform")[e]
+            col = status_colour(bend_limit[k] - ang, BEND_WARN)[0]
+            joints.append(SpherePrim(f"/joints/{end}_{k:02d}", c, JOINT_RADIUS, col, k, end))
+
+    pts, cols, labels = [], [], []
+    for m in range(2):
+        for p, (i, j) in enumerate(LEG_PAIRS):
+            c = clearance[m, p]
+            if c < CLEARANCE_WARN:
+                ki, kj = 6 * m + i, 6 * m + j
+                X, Y = closest_points(bodies_S[ki], bodies_E[ki], bodies_S[kj], bodies_E[kj])
+                pts.append(np.stack([X, Y]))
+                cols.append(RED if c < 0 else AMBER)
+                labels.append(f"{MODULE_NAMES[m]} legs {i}-{j}: {c * 1e3:+.1f} mm")
+    markers = SegmentsPrim("/clearance", np.reshape(pts, (-1, 2, 3)), np.reshape(cols, (-1, 3)),
+                           tuple(labels))
+
+    viol = []
+    for k in range(12):
+        if L[k] < L_min[k]:
+            viol.append(f"stroke: {_leg_label(k)} {L[k] * 1e3:.1f} mm < L_min {L_min[k] * 1e3:.1f} mm "
+                        f"(short by {(L_min[k] - L[k]) * 1e3:.1f} mm)")
+        elif L[k] > L_max[k]:
+            viol.append(f"stroke: {_leg_label(k)} {L[k] * 1e3:.1f} mm > L_max {L_max[k] * 1e3:.1f} mm "
+                        f"(long by {(L[k] - L_max[k]) * 1e3:.1f} mm)")
+    for k in range(12):
+        for e, end in enumerate(("base", "platform")):
+            if bend[k, e] > bend_limit[k]:
+                viol.append(f"U-joint bend: {_leg_label(k)} {end} {np.rad2deg(bend[k, e]):.1f} deg > "
+                            f"{np.rad2deg(bend_limit[k]):.1f} deg")
+    for m in range(2):
+        for p, (i, j) in enumerate(LEG_PAIRS):
+            if clearance[m, p] < 0:
+                viol.append(f"leg-leg: {MODULE_NAMES[m]} legs {i}-{j} bodies overlap by "
+                            f"{-clearance[m, p] * 1e3:.1f} mm")
+    return PoseView(pose, ring_T, ring_delta, _ro(L), _ro(margin), states, _ro(bend),
+                    _ro(bend_limit), _ro(clearance), tuple(legs), tuple(joints), markers, tuple(viol))
+
+
+# ---------------------------------------------------------------------------------- sliders
+def slider_ranges(design: BraceDesign, module: str, factor: float = 1.5) -> np.ndarray:
+    """(6, 2) slider bounds [lo, hi] of a module's displacement (m, rad): the task space's
+    centre +- ``factor`` x its (scaled) semi-axes, widened to include home (0). A DOF with a zero
+    semi-axis gets +-1 mm / +-1 deg so the slider still exists."""
+    task = design.task(module)
+    s = np.asarray(task.semi_axes) * task.scale * factor
+    s = np.where(s > 0, s, np.array([1e-3] * 3 + [np.deg2rad(1.0)] * 3))
+    c = np.asarray(task.centre)
+    return np.stack([np.minimum(c - s, 0.0), np.maximum(c + s, 0.0)], axis=1)
+
+
+def jump_targets(design: BraceDesign, module: str) -> dict[str, np.ndarray]:
+    """Named displacements (6,) (m, rad) of a module for the "jump to" buttons: home, the task
+    centre, the twelve axis extremes of the task space (centre +- semi-axis along one DOF, on the
+    boundary of an ellipsoid or box) and the worst sampled pose (smallest stroke margin over
+    ``sample_task_space``; a sample, not the verified optimum)."""
+    from ..kinematics import leg_lengths
+    from ..kinematics.taskspace import sample_task_space
+
+    task = design.task(module)
+    c = np.asarray(task.centre, float)
+    s = np.asarray(task.semi_axes) * task.scale
+    out = {"home": np.zeros(6), "task centre": c.copy()}
+    names = ("x", "y", "z", "rx", "ry", "rz")
+    for i, nm in enumerate(names):
+        if s[i] > 0:
+            for sign in (+1, -1):
+                q = c.copy()
+                q[i] += sign * s[i]
+                val = s[i] * 1e3 if i < 3 else np.rad2deg(s[i])
+                out[f"{'+' if sign > 0 else '-'}{nm} ({val:.0f} {'mm' if i < 3 else 'deg'})"] = q
+    geom = design.module(module)
+    q = sample_task_space(task, n_boundary=256, n_interior=64, seed=0)
+    L = leg_lengths(geom.p_base, geom.p_platform, displaced_pose(geom.T_home, q))
+    m = stroke_margin(L, geom.actuator.L_min, geom.actuator.L_max).min(-1)
+    out["worst sampled (stroke)"] = q[int(np.argmin(m))]
+    return out
+
+
+# ---------------------------------------------------------------------------------- scene
+@dataclass(frozen=True, eq=False)
+class Scene:
+    """The static scene plus the home pose.
+
+    meshes: scan, rings and mounts (``MeshPrim``/``PointsPrim``) in P at home; frames: the ring
+    frames at home; home: :func:`pose_view` at the home pose; parts: what is shown, for the
+    summary (e.g. ``{"scan": 1, "ring": 6, "mount": 18}``); notes: what is not shown and why.
+    """
+
+    design: BraceDesign
+    meshes: tuple
+    frames: tuple[FramePrim, ...]
+    home: PoseView
+    parts: dict = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
+
+    def update(self, pose: BracePose) -> PoseView:
+        """The pose-dependent primitives for ``pose`` (see :func:`pose_view`)."""
+        return pose_view(self.design, pose)
+
+
+def build_scene(design: BraceDesign, *, scan: ScanGeometry | None = None,
+                kit: tuple[KitMesh, ...] | None = None, scan_opacity: float = 0.35) -> Scene:
+    """The scene of ``design``: the scan (semi-transparent, static), the rings (the kit's ring
+    parts if ``kit`` has any, else bands from the Ring dataclass), the mounts (kit parts; without a
+    kit the joint markers stand for them), ring frames and the legs at home."""
+    meshes: list = []
+    parts: dict[str, int] = {}
+    notes: list[str] = []
+    if scan is not None:
+        if scan.faces is not None:
+            meshes.append(MeshPrim("/scan", scan.vertices, scan.faces, SCAN_COLOUR, "scan",
+                                   "patient", scan_opacity))
+        else:
+            meshes.append(PointsPrim("/scan", scan.vertices, SCAN_COLOUR))
+        parts["scan"] = 1
+    else:
+        notes.append("no scan shown")
+    kit = tuple(kit or ())
+    kit_rings = [k for k in kit if k.kind == "ring"]
+    kit_mounts = [k for k in kit if k.kind == "mount"]
+    if kit_rings:
+        for k in kit_rings:
+            meshes.append(MeshPrim(f"/brace/{k.ring}/{k.name}", k.vertices, k.faces,
+                                   RING_COLOURS.get(k.ring, (150, 150, 150)), "ring", k.ring))
+        parts["ring"] = len(kit_rings)
+    else:
+        for ring in design.rings:
+            V, F = ring_band_mesh(ring)
+            meshes.append(MeshPrim(f"/brace/{ring.level}/band_{ring.level}", V, F,
+                                   RING_COLOURS[ring.level], "ring", ring.level))
+        parts["ring"] = 3
+        notes.append("rings drawn as bands from the design (no kit ring parts)")
+    if kit_mounts:
+        for k in kit_mounts:
+            meshes.append(MeshPrim(f"/brace/{k.ring}/{k.name}", k.vertices, k.faces, MOUNT_COLOUR,
+                                   "mount", k.ring))
+        parts["mount"] = len(kit_mounts)
+    else:
+        notes.append(f"{len(design.mounts)} mounts not drawn (no kit); joint centres shown as spheres")
+    # a ring frame node sits at T_PR under its ring's motion node: in the world it is ring_T
+    frames = tuple(FramePrim(f"/brace/{r.level}/frame", r.T_PR, r.level) for r in design.rings)
+    home = pose_view(design)
+    parts["leg"] = 12
+    return Scene(design, tuple(meshes), frames, home, parts, tuple(notes))
