@@ -1,0 +1,315 @@
+"""The thin viser adapter: turns a :class:`~brace_design.viewer.scene.Scene` into scene nodes and
+adds the GUI (sliders in mm / deg, jump-to buttons, leg readout, SimLog playback).
+
+Scene tree (viser names, metres, patient frame = viser world, +z up)::
+
+    /scan                         the torso scan (static, semi-transparent)
+    /brace/<level>                one motion node per ring: pose = PoseView.ring_delta[level]
+    /brace/<level>/<part>         ring / mount meshes, vertices in P at home
+    /brace/<level>/frame          the ring frame (at T_PR under its motion node = ring_T)
+    /legs/rod_kk, /legs/body_kk   leg cylinders (joint centre to joint centre; actuator body)
+    /joints/<end>_kk              U-joint centres
+    /clearance                    closest-point segments of actuator bodies < 5 mm apart
+
+All logic is in :mod:`.scene`; this module only maps primitives to handles and GUI events to poses.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+
+from ..model import MODULE_NAMES, RING_LEVELS
+from .scene import (BracePose, CylinderPrim, MeshPrim, PointsPrim, PoseView, Scene, jump_targets,
+                    matrix_to_wxyz, pose_view, slider_ranges)
+
+__all__ = ["ViewerApp", "start_server", "readout_markdown"]
+
+DOF_LABELS = ("x (mm)", "y (mm)", "z (mm)", "rx (deg)", "ry (deg)", "rz (deg)")
+MODULE_TITLES = {"lower": "lower module (pelvic -> mid)", "upper": "upper module (mid -> upper)"}
+
+
+def _to_gui(q: np.ndarray) -> np.ndarray:
+    """(6,) m, rad -> mm, deg."""
+    q = np.asarray(q, float)
+    return np.concatenate([q[:3] * 1e3, np.rad2deg(q[3:])])
+
+
+def _from_gui(v) -> np.ndarray:
+    """(6,) mm, deg -> m, rad."""
+    v = np.asarray(v, float)
+    return np.concatenate([v[:3] * 1e-3, np.deg2rad(v[3:])])
+
+
+def readout_markdown(view: PoseView, design, extra: str = "") -> str:
+    """The readout panel: 12 leg lengths and stroke margins (mm), the smallest leg-leg clearance
+    and largest U-joint bend per module, and every violated constraint."""
+    rows = ["| leg | L (mm) | margin (mm) | |", "|---|---:|---:|---|"]
+    mark = {"ok": "ok", "warn": "**< 5 mm**", "out": "**OUT**"}
+    for k in range(12):
+        rows.append(f"| {MODULE_NAMES[k // 6][:2]} {k % 6} | {view.L[k] * 1e3:.1f} | "
+                    f"{view.stroke_margin[k] * 1e3:+.1f} | {mark[view.leg_state[k]]} |")
+    lines = ["\n".join(rows), ""]
+    for m, name in enumerate(MODULE_NAMES):
+        geom = design.module(name)
+        lines.append(f"{name}: stroke {geom.actuator.L_min * 1e3:.0f}-{geom.actuator.L_max * 1e3:.0f} mm, "
+                     f"min body clearance {view.clearance[m].min() * 1e3:+.1f} mm, max U-joint bend "
+                     f"{np.rad2deg(view.bend[6 * m:6 * m + 6].max()):.1f} deg "
+                     f"(limit {np.rad2deg(geom.bend_limit):.0f})")
+        lines.append("")
+    if view.violations:
+        lines.append("**Violated:**")
+        lines.append("")
+        lines += [f"- {v}" for v in view.violations]
+    else:
+        lines.append("No constraint violated (stroke, U-joint bend, leg-leg).")
+    if extra:
+        lines += ["", extra]
+    return "\n".join(lines)
+
+
+class ViewerApp:
+    """Scene nodes and GUI of one design on a running ``viser.ViserServer``.
+
+    scene: from :func:`build_scene`. simlog: optional :class:`brace_design.sim.SimLog` to play back.
+    Attributes for tests and scripts: ``ring_nodes`` (level -> FrameHandle), ``frame_nodes``,
+    ``leg_nodes`` (name -> CylinderHandle), ``joint_nodes``, ``mesh_nodes``, ``sliders``
+    (module -> 6 slider handles, mm / deg), ``view`` (the current PoseView).
+    """
+
+    def __init__(self, server, scene: Scene, *, simlog=None, notes: tuple[str, ...] = ()):
+        self.server = server
+        self.scene = scene
+        self.design = scene.design
+        self.simlog = simlog
+        self.notes = tuple(notes) + tuple(scene.notes)
+        self._lock = threading.RLock()
+        self._suspend = False
+        self._markers = None
+        self.mesh_nodes: dict = {}
+        self.ring_nodes: dict = {}
+        self.frame_nodes: dict = {}
+        self.leg_nodes: dict = {}
+        self.joint_nodes: dict = {}
+        self.sliders: dict = {}
+        self.view: PoseView = scene.home
+        self.source = "sliders"
+        self._build_scene()
+        self._build_gui()
+        self._show(scene.home)
+
+    # ------------------------------------------------------------------------------ scene
+    def _build_scene(self) -> None:
+        sc = self.server.scene
+        sc.set_up_direction("+z")
+        sc.add_frame("/brace", show_axes=False)
+        for lvl in RING_LEVELS:
+            self.ring_nodes[lvl] = sc.add_frame(f"/brace/{lvl}", show_axes=False)
+        for p in self.scene.meshes:
+            if isinstance(p, MeshPrim):
+                self.mesh_nodes[p.name] = sc.add_mesh_simple(
+                    p.name, p.vertices.astype(np.float32), p.faces.astype(np.uint32), color=p.color,
+                    opacity=None if p.opacity >= 1 else p.opacity,
+                    side="double" if p.kind == "scan" else "front", cast_shadow=p.kind != "scan")
+            elif isinstance(p, PointsPrim):
+                self.mesh_nodes[p.name] = sc.add_point_cloud(
+                    p.name, p.points.astype(np.float32), colors=p.color, point_size=p.point_size)
+        for f in self.scene.frames:
+            self.frame_nodes[f.attached_to] = sc.add_frame(
+                f.name, axes_length=f.axes_length, axes_radius=0.002,
+                wxyz=matrix_to_wxyz(f.T[:3, :3]), position=f.T[:3, 3])
+        for c in self.scene.home.legs:
+            self.leg_nodes[c.name] = sc.add_cylinder(
+                c.name, radius=c.radius, height=max(c.length, 1e-6), color=c.color,
+                position=c.midpoint, wxyz=c.wxyz, opacity=0.6 if c.kind == "body" else None)
+        for s in self.scene.home.joints:
+            self.joint_nodes[s.name] = sc.add_icosphere(s.name, radius=s.radius, color=s.color,
+                                                        position=s.centre, subdivisions=2)
+        # camera: from anterior-right, looking at the brace's centre
+        rings = self.design.rings
+        centre = np.mean([r.p_PR for r in rings], axis=0)
+        self.server.initial_camera.look_at = centre
+        self.server.initial_camera.position = centre + np.array([0.45, 0.75, 0.25])
+        self.server.initial_camera.up = (0.0, 0.0, 1.0)
+
+    # ------------------------------------------------------------------------------ GUI
+    def _build_gui(self) -> None:
+        gui = self.server.gui
+        gui.add_markdown("**brace-design viewer** - patient frame: x = patient's right, y anterior, "
+                         "z up; lengths mm, angles deg. Legs: green ok, amber < 5 mm from a stroke "
+                         "end, red out of stroke. Joints: the same against the U-joint bend limit. "
+                         "Lines between bodies: clearance < 5 mm (red: overlap).")
+        for name in MODULE_NAMES:
+            rng = slider_ranges(self.design, name)
+            targets = jump_targets(self.design, name)
+            with gui.add_folder(MODULE_TITLES[name]):
+                lo, hi = _to_gui(rng[:, 0]), _to_gui(rng[:, 1])
+                sl = []
+                for i, lab in enumerate(DOF_LABELS):
+                    step = 0.1 if i < 3 else 0.05
+                    h = gui.add_slider(lab, min=float(np.round(lo[i], 2)), max=float(np.round(hi[i], 2)),
+                                       step=step, initial_value=0.0,
+                                       hint="displacement of the module's upper ring from home, "
+                                            "in its lower ring's frame (task space x 1.5)")
+                    h.on_update(self._on_slider)
+                    sl.append(h)
+                self.sliders[name] = sl
+                dd = gui.add_dropdown("jump to", tuple(targets), initial_value="home")
+                btn = gui.add_button("go", hint="set this module's sliders to the chosen pose")
+
+                def _go(_evt, name=name, dd=dd, targets=targets):
+                    self.jump(name, targets[dd.value])
+                btn.on_click(_go)
+            self.__dict__.setdefault("jump_dropdowns", {})[name] = dd
+            self.__dict__.setdefault("jump_buttons", {})[name] = btn
+        self.home_button = gui.add_button("both modules home")
+        self.home_button.on_click(lambda _e: self.set_displacements(np.zeros(6), np.zeros(6)))
+        self.time_slider = self.play = self.speed = None
+        if self.simlog is not None:
+            t = np.asarray(self.simlog.t)
+            with gui.add_folder("simulation playback"):
+                dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.01
+                self.time_slider = gui.add_slider("t (s)", min=float(t[0]), max=float(max(t[-1], t[0] + dt)),
+                                                  step=dt, initial_value=float(t[0]))
+                self.time_slider.on_update(self._on_time)
+                self.play = gui.add_checkbox("play", False)
+                self.speed = gui.add_slider("speed (x real time)", min=0.1, max=4.0, step=0.1,
+                                            initial_value=1.0)
+        with gui.add_folder("readout"):
+            self.readout = gui.add_markdown("")
+        if self.notes:
+            gui.add_markdown("Notes: " + "; ".join(self.notes))
+
+    # ------------------------------------------------------------------------------ events
+    def _on_slider(self, _evt=None) -> None:
+        if self._suspend:
+            return
+        self.source = "sliders"
+        self.apply(self.slider_pose())
+
+    def _on_time(self, _evt=None) -> None:
+        if self._suspend or self.simlog is None:
+            return
+        self.source = "simlog"
+        self.apply(self.simlog_pose(self.time_slider.value))
+
+    def slider_pose(self) -> BracePose:
+        """The pose the sliders describe (mm / deg -> m / rad, ``BracePose.from_displacements``)."""
+        q = [_from_gui([h.value for h in self.sliders[n]]) for n in MODULE_NAMES]
+        return BracePose.from_displacements(self.design, q[0], q[1])
+
+    def simlog_pose(self, t: float) -> BracePose:
+        """Ring poses of the SimLog sample nearest to time ``t`` (s)."""
+        k = int(np.clip(np.searchsorted(self.simlog.t, t), 0, len(self.simlog.t) - 1))
+        if k > 0 and abs(self.simlog.t[k - 1] - t) < abs(self.simlog.t[k] - t):
+            k -= 1
+        rp = np.asarray(self.simlog.ring_poses[k])
+        self._sim_index = k
+        return BracePose(rp[1], rp[2])
+
+    def set_displacements(self, q_lower, q_upper) -> None:
+        """Set both modules' sliders (m, rad; clipped to the slider range) and show that pose."""
+        with self._lock:
+            self._suspend = True
+            try:
+                for name, q in zip(MODULE_NAMES, (q_lower, q_upper)):
+                    v = _to_gui(q)
+                    for h, x in zip(self.sliders[name], v):
+                        h.value = float(np.clip(x, h.min, h.max))
+            finally:
+                self._suspend = False
+            self._on_slider()
+
+    def jump(self, module: str, q) -> None:
+        """Set one module's displacement (m, rad), keep the other's."""
+        cur = [_from_gui([h.value for h in self.sliders[n]]) for n in MODULE_NAMES]
+        cur[MODULE_NAMES.index(module)] = np.asarray(q, float)
+        self.set_displacements(*cur)
+
+    def apply(self, pose: BracePose) -> PoseView:
+        """Recompute the pose view (engine IK and checks) and update the nodes."""
+        with self._lock:
+            view = pose_view(self.design, pose)
+            self._show(view)
+            return view
+
+    def tick(self, dt: float) -> None:
+        """Advance playback by ``dt`` wall seconds when "play" is on (called by the serve loop)."""
+        if self.simlog is None or not self.play.value:
+            return
+        t0, t1 = float(self.simlog.t[0]), float(self.simlog.t[-1])
+        t = self.time_slider.value + dt * self.speed.value
+        if t > t1:
+            t = t0 + (t - t1) % max(t1 - t0, 1e-9)
+        self.time_slider.value = float(t)
+
+    # ------------------------------------------------------------------------------ drawing
+    def _show(self, view: PoseView) -> None:
+        sc = self.server.scene
+        with self.server.atomic():
+            for lvl in RING_LEVELS:
+                D = view.ring_delta[lvl]
+                self.ring_nodes[lvl].wxyz = matrix_to_wxyz(D[:3, :3])
+                self.ring_nodes[lvl].position = D[:3, 3]
+            for c in view.legs:
+                self._set_cylinder(self.leg_nodes[c.name], c)
+            for s in view.joints:
+                h = self.joint_nodes[s.name]
+                h.position = s.centre
+                h.color = s.color
+            if self._markers is not None:
+                self._markers.remove()
+                self._markers = None
+            if len(view.markers.points):
+                cols = np.repeat(view.markers.colors[:, None, :], 2, axis=1)
+                self._markers = sc.add_line_segments("/clearance", view.markers.points.astype(np.float32),
+                                                     cols, thickness=0.003)
+        extra = ""
+        if self.source == "simlog" and self.simlog is not None:
+            k = getattr(self, "_sim_index", 0)
+            extra = (f"SimLog t = {self.simlog.t[k]:.3f} s, loop gap {self.simlog.violation[k] * 1e3:.3f} mm, "
+                     f"measured lengths differ from the IK of the logged ring poses by up to "
+                     f"{np.abs(self.simlog.L_true[k] - view.L).max() * 1e3:.3f} mm")
+        self.readout.content = readout_markdown(view, self.design, extra)
+        self.view = view
+
+    @staticmethod
+    def _set_cylinder(h, c: CylinderPrim) -> None:
+        h.height = max(c.length, 1e-6)
+        h.position = c.midpoint
+        h.wxyz = c.wxyz
+        h.color = c.color
+
+
+def start_server(scene: Scene, *, host: str = "127.0.0.1", port: int = 8080, simlog=None,
+                 notes: tuple[str, ...] = (), verbose: bool = False):
+    """Start a ``viser.ViserServer`` (port 0 = any free port; viser moves to the next free port if
+    ``port`` is taken - the bound one is ``server.get_port()``) and build the app on it.
+    Returns (server, app); the caller stops it with ``server.stop()``."""
+    import viser
+
+    server = viser.ViserServer(host=host, port=port, verbose=verbose)
+    try:
+        app = ViewerApp(server, scene, simlog=simlog, notes=notes)
+    except BaseException:
+        server.stop()
+        raise
+    return server, app
+
+
+def serve_forever(server, app: ViewerApp, fps: float = 30.0) -> None:
+    """Block, advancing playback, until Ctrl-C; then stop the server."""
+    dt = 1.0 / fps
+    try:
+        last = time.perf_counter()
+        while True:
+            time.sleep(dt)
+            now = time.perf_counter()
+            app.tick(now - last)
+            last = now
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.stop()
