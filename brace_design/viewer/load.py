@@ -133,6 +133,9 @@ def resolve_inputs(path: str | Path, *, scan: str | Path | None = None, kit: str
     simlog_path = None
     if simlog is not None:
         simlog_path = Path(simlog)
+        if simlog_path.suffix.lower() not in ("", ".npz", ".parquet"):
+            raise BraceDesignError(f"{simlog_path}: not a simulation log (expected simlog.npz); give "
+                                   "the simlog.npz written by `brace-design simulate` (--simlog)")
         if not simlog_path.with_suffix(".npz").is_file():
             raise BraceDesignError(f"{simlog_path}: no such simulation log; give the simlog.npz written "
                                    "by `brace-design simulate` (--simlog)")
