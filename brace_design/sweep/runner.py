@@ -1,0 +1,366 @@
+"""``run_sweep``: run a spec's cases on a local process pool, in-process, or on a Dask cluster,
+appending rows to the Parquet dataset in ``out_dir`` batch by batch (atomically), resumable.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing
+import os
+import platform
+import socket
+import statistics
+import time
+import uuid
+from collections.abc import Callable, Iterator
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+
+from ..errors import BraceDesignError
+from ..io import atomic_write_text
+from . import results as _res
+from .spec import SweepSpec, load_spec
+from .worker import init_worker, package_version, run_case
+
+EXECUTORS = ("local", "serial", "dask")
+MANIFEST = "sweep.json"
+SPEC_FILE = "spec.toml"
+
+
+@dataclass
+class SweepSummary:
+    """What a run did and what the dataset holds for the spec.
+
+    n_cases: cases in the spec; n_skipped: already in the dataset (not run); executed: case ids
+    run now (in completion order). n_ok / n_failed / n_error: rows of the spec's cases in the
+    dataset after the run. median_case_s: median wall time per case run now (s; NaN if none).
+    best / worst: (case_id, min_scale) over the ok rows (min_scale = the smaller module scale).
+    """
+
+    out_dir: Path
+    run_id: str
+    n_cases: int
+    n_skipped: int
+    executed: list = field(default_factory=list)
+    n_ok: int = 0
+    n_failed: int = 0
+    n_error: int = 0
+    median_case_s: float = math.nan
+    best: tuple | None = None
+    worst: tuple | None = None
+    wall_s: float = 0.0
+
+    @property
+    def n_run(self) -> int:
+        return len(self.executed)
+
+
+def _now() -> str:
+    return datetime.now(timezone.utc).isoformat(timespec="seconds")
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def machine_info() -> dict:
+    return {"hostname": socket.gethostname(), "platform": platform.platform(),
+            "python": platform.python_version(), "cpu": _cpu_model(), "nproc": os.cpu_count()}
+
+
+def versions() -> dict:
+    from importlib.metadata import PackageNotFoundError, version
+    out = {"brace-design": package_version()}
+    for name in ("numpy", "scipy", "pyarrow", "dask", "distributed", "trimesh", "manifold3d",
+                 "cvxpy", "clarabel"):
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+# ------------------------------------------------------------------------------------------------
+# executors: each yields run_case results as cases finish
+# ------------------------------------------------------------------------------------------------
+
+
+def _iter_serial(todo, save: bool, **_) -> Iterator[dict]:
+    for c in todo:
+        yield run_case(c, save)
+
+
+def _iter_local(todo, save: bool, workers: int, **_) -> Iterator[dict]:
+    """ProcessPoolExecutor with the spawn start method (safe with threads, same on every OS);
+    at most 2 x workers cases in flight, so an interrupt loses little and memory stays flat."""
+    ctx = multiprocessing.get_context("spawn")
+    ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=init_worker)
+    it = iter(todo)
+    pending: dict = {}
+
+    def submit() -> None:
+        c = next(it, None)
+        if c is not None:
+            pending[ex.submit(run_case, c, save)] = c
+
+    try:
+        for _ in range(2 * workers):
+            submit()
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for f in done:
+                pending.pop(f)
+                try:
+                    res = f.result()
+                except BrokenProcessPool:
+                    raise BraceDesignError(
+                        "a sweep worker process died (out of memory or killed); the rows "
+                        "finished so far are saved: rerun with --resume (fewer --workers if "
+                        "memory is short)") from None
+                yield res
+                submit()
+    finally:
+        ex.shutdown(wait=False, cancel_futures=True)
+
+
+def _dask_client(address, workers: int | None, cluster_kwargs: dict | None):
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise BraceDesignError("the Dask executor needs dask[distributed]; install it with "
+                               "pip install 'brace-design[sweep]'") from None
+    if isinstance(address, Client):
+        return address, []
+    if address in (None, "local-cluster"):
+        kw = {"n_workers": workers or os.cpu_count() or 1, "threads_per_worker": 1,
+              "dashboard_address": None}
+        kw.update(cluster_kwargs or {})
+        cluster = LocalCluster(**kw)
+        client = Client(cluster)
+        return client, [client, cluster]
+    try:
+        client = Client(address, timeout="15s")
+    except (OSError, TimeoutError, ValueError) as e:
+        raise BraceDesignError(f"cannot reach the Dask scheduler at {address!r} ({e}); start one "
+                               "(dask scheduler / dask worker) or use --dask local-cluster") from None
+    return client, [client]
+
+
+def _iter_dask(todo, save: bool, workers: int | None, address=None, cluster_kwargs=None,
+               run_id: str = "", info: dict | None = None, **_) -> Iterator[dict]:
+    """Dask futures, at most 2 x (worker threads) in flight. A worker that dies on a case
+    (Dask gives up after its retries: KilledWorker) gives that case an ``error`` row."""
+    from distributed import as_completed
+
+    from .worker import error_result
+    client, owned = _dask_client(address, workers, cluster_kwargs)
+    try:
+        nthreads = sum(client.nthreads().values()) or (workers or 1)
+        if info is not None:
+            info.update(scheduler=client.scheduler.address if client.scheduler else None,
+                        dask_worker_threads=nthreads)
+        it = iter(todo)
+        by_key: dict = {}
+        ac = as_completed()
+
+        def submit() -> None:
+            c = next(it, None)
+            if c is not None:
+                f = client.submit(run_case, c, save, key=f"brace-case-{c.case_id}-{run_id}",
+                                  pure=False)
+                by_key[f.key] = c
+                ac.add(f)
+
+        for _ in range(2 * nthreads):
+            submit()
+        for f in ac:
+            c = by_key.pop(f.key)
+            try:
+                res = f.result()
+            except Exception as e:  # noqa: BLE001 - KilledWorker, lost connection ...
+                res = error_result(c, e)
+            f.release()
+            yield res
+            submit()
+    finally:
+        for o in owned:
+            try:
+                o.close()
+            except Exception:  # noqa: BLE001
+                pass
+
+
+_ITER = {"serial": _iter_serial, "local": _iter_local, "dask": _iter_dask}
+
+
+# ------------------------------------------------------------------------------------------------
+# the run
+# ------------------------------------------------------------------------------------------------
+
+
+def _check_out_dir(out: Path, resume: bool) -> None:
+    if not out.exists():
+        return
+    if not out.is_dir():
+        raise BraceDesignError(f"{out}: exists and is not a folder; choose another --out")
+    is_sweep = (out / MANIFEST).exists() or (out / _res.RESULTS).exists()
+    if is_sweep and not resume:
+        n = len(_res.part_files(out))
+        raise BraceDesignError(f"{out}: already holds a sweep ({n} result files); pass --resume "
+                               "(resume=True) to run only the missing cases, or choose a new --out")
+    if not is_sweep and any(out.iterdir()):
+        raise BraceDesignError(f"{out}: is not empty and holds no sweep; choose an empty or new "
+                               "folder for --out")
+
+
+def _read_manifest(out: Path) -> dict:
+    try:
+        return json.loads((out / MANIFEST).read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def run_sweep(spec: SweepSpec | str | Path, out_dir: str | Path, executor: str = "local",
+              address=None, workers: int | None = None,
+              progress: Callable[[int, int, dict], None] | None = None, *, resume: bool = False,
+              retry_failed: bool = False, save_designs: bool | None = None,
+              batch_size: int | None = None, flush_seconds: float = 60.0,
+              cluster_kwargs: dict | None = None) -> SweepSummary:
+    """Run every case of ``spec`` not yet in ``out_dir`` and append the rows (Parquet).
+
+    spec: a SweepSpec or a TOML path. executor: ``"local"`` (process pool, spawn; default
+    ``workers = os.cpu_count()``), ``"serial"`` (in this process, for debugging and profiling)
+    or ``"dask"`` (``address``: a scheduler address, an existing ``distributed.Client``, or
+    ``"local-cluster"``/None for a LocalCluster of ``workers`` single-threaded workers;
+    ``cluster_kwargs`` go to LocalCluster, e.g. ``{"processes": False}``). progress:
+    ``callback(done, total, row)`` after each case (in this process). resume: required when
+    ``out_dir`` already holds a sweep; cases whose id is in the dataset are skipped (with
+    ``retry_failed`` failed / error rows are run again; the new row supersedes the old in
+    :func:`load_results`). save_designs: override the spec's flag (design.json per ok case).
+    Rows are flushed every ``batch_size`` (default: the spec's) rows or ``flush_seconds``, and
+    on an interrupt (KeyboardInterrupt re-raised after the flush).
+
+    Use from a script under ``if __name__ == "__main__":`` (the spawn start method re-imports
+    the main module in each worker). Returns a :class:`SweepSummary`.
+    """
+    t_start = time.perf_counter()
+    spec = load_spec(spec)
+    if executor not in EXECUTORS:
+        raise BraceDesignError(f"executor {executor!r} is not one of {', '.join(EXECUTORS)}")
+    if address is not None and executor != "dask":
+        raise BraceDesignError("address is for executor='dask' (--dask ADDRESS); drop it or "
+                               "choose the Dask executor")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or workers < 1):
+        raise BraceDesignError(f"workers must be an integer >= 1, got {workers!r}")
+    save = spec.save_designs if save_designs is None else bool(save_designs)
+    batch = batch_size or spec.batch_size
+    out = Path(out_dir).absolute()
+    _check_out_dir(out, resume)
+    cases = spec.cases()
+    done = _res.done_case_ids(out, include_failed=not retry_failed) if out.exists() else set()
+    todo = [c for c in cases if c.case_id not in done]
+    out.mkdir(parents=True, exist_ok=True)
+    _res.remove_stale_temporaries(out)
+    run_id = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ") + "-" + uuid.uuid4().hex[:6]
+    summary = SweepSummary(out, run_id, len(cases), len(cases) - len(todo))
+
+    n_workers = workers or os.cpu_count() or 1
+    if executor == "local":
+        n_workers = max(1, min(n_workers, len(todo)))
+    info: dict = {}
+    manifest = _read_manifest(out)
+    run_rec = {"run_id": run_id, "started_utc": _now(), "ended_utc": None, "status": "running",
+               "executor": executor, "address": None if address is None or not isinstance(
+                   address, str) else address,
+               "workers": n_workers if executor != "serial" else 1, "spec_sha256": spec.sha256,
+               "cases_in_spec": len(cases), "cases_to_run": len(todo), "resume": resume,
+               "retry_failed": retry_failed, "save_designs": save, "machine": machine_info(),
+               "versions": versions(), "dask": info}
+    manifest.update({"kind": "brace-design sweep", "name": spec.name, "spec": spec.to_dict(),
+                     "spec_sha256": spec.sha256, "seed": spec.seed, "sampling": spec.sampling,
+                     "n_cases": len(cases), "units": "SI in the results (column names carry "
+                     "units); mm / deg in spec.toml",
+                     "results": f"{_res.RESULTS}/part-*.parquet (brace_design.sweep.load_results)"})
+    manifest.setdefault("created_utc", run_rec["started_utc"])
+    manifest.setdefault("runs", []).append(run_rec)
+    atomic_write_text(out / SPEC_FILE, spec.to_toml())
+    atomic_write_text(out / MANIFEST, json.dumps(manifest, indent=1, default=str) + "\n")
+
+    pending: list[dict] = []
+    n_batch = 0
+    last_flush = time.perf_counter()
+    times: list[float] = []
+
+    def flush() -> None:
+        nonlocal n_batch, last_flush
+        if pending:
+            _res.write_batch(out, pending, run_id, n_batch)
+            n_batch += 1
+            pending.clear()
+        last_flush = time.perf_counter()
+
+    status = "finished"
+    try:
+        if todo:
+            for res in _ITER[executor](todo, save, workers=n_workers, address=address,
+                                       cluster_kwargs=cluster_kwargs, run_id=run_id, info=info):
+                row = res["row"]
+                if res.get("design_json"):
+                    atomic_write_text(out / "designs" / f"{row['case_id']}.json",
+                                      res["design_json"])
+                pending.append(row)
+                summary.executed.append(row["case_id"])
+                times.append(float(row.get("time_total_s", math.nan)))
+                if progress is not None:
+                    progress(len(summary.executed), len(todo), row)
+                if len(pending) >= batch or time.perf_counter() - last_flush >= flush_seconds:
+                    flush()
+    except BaseException:
+        status = "interrupted"
+        raise
+    finally:
+        flush()
+        run_rec.update(ended_utc=_now(), status=status, cases_run=len(summary.executed))
+        atomic_write_text(out / MANIFEST, json.dumps(manifest, indent=1, default=str) + "\n")
+    _fill_summary(summary, cases, times)
+    summary.wall_s = time.perf_counter() - t_start
+    run_rec.update(ok=summary.n_ok, failed=summary.n_failed, error=summary.n_error,
+                   wall_s=summary.wall_s)
+    atomic_write_text(out / MANIFEST, json.dumps(manifest, indent=1, default=str) + "\n")
+    return summary
+
+
+def _fill_summary(summary: SweepSummary, cases, times) -> None:
+    ids = {c.case_id for c in cases}
+    t = _res.load_results(summary.out_dir, columns=["status", "min_scale"])
+    ok = []
+    for cid, st, s in zip(t.column("case_id").to_pylist(),
+                          t.column("status").to_pylist() if "status" in t.column_names else [],
+                          t.column("min_scale").to_pylist() if "min_scale" in t.column_names
+                          else [None] * t.num_rows):
+        if cid not in ids:
+            continue
+        if st == "ok":
+            summary.n_ok += 1
+            if s is not None:
+                ok.append((cid, float(s)))
+        elif st == "failed":
+            summary.n_failed += 1
+        else:
+            summary.n_error += 1
+    good = [x for x in times if math.isfinite(x)]
+    summary.median_case_s = statistics.median(good) if good else math.nan
+    if ok:
+        summary.best = max(ok, key=lambda x: x[1])
+        summary.worst = min(ok, key=lambda x: x[1])

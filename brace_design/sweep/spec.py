@@ -1,0 +1,791 @@
+"""The sweep's specification: a typed, frozen :class:`SweepSpec`, loaded from TOML, and its cases.
+
+At the edge (TOML) lengths are in mm and angles in degrees, and the keys say so
+(``stature_mm``, ``hole_pitch_mm``, ``axial_rotation_deg``); inside everything is SI (m, rad) and
+the attribute names say so (``stature_m``, ``hole_pitch_m``, ``axial_rotation_rad``).
+
+Every *axis* (a key whose value may vary between cases) is given as a scalar, a list of values, or
+a range table ``{min = .., max = .., n = ..}``: in a grid a range is ``n`` evenly spaced values
+including both ends; in random sampling a range without ``n`` is drawn uniformly (integers for
+integer axes), with ``n`` it is a choice among those values, and a list is a uniform choice.
+
+A case is one point of the design space: one patient, one actuator choice, one task-space scale,
+one layout, one optimiser setting and seed. Its ``case_id`` is a hash of its SI inputs (file
+inputs by their content's sha256, actuators by their datasheet fields), so the same inputs always
+give the same id and a sweep can be resumed, extended or re-run elsewhere.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import itertools
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import BraceDesignError
+
+#: largest number of cases a spec may expand to (a typo such as n = 1000 on four axes)
+MAX_CASES = 200_000
+#: stature standard deviation (m) used to turn percentiles into statures: CDC growth-chart SDs
+#: for 12-18 year olds are ~6-7 cm (girls) and ~7-8 cm (boys); ANSUR II adults 6.4 / 6.9 cm.
+#: An approximation (a normal distribution about the generator's median stature), documented.
+STATURE_SD = {"F": 0.065, "M": 0.073}
+SAME = "same"
+
+
+class SpecError(BraceDesignError):
+    """A sweep spec that cannot be used; the message names the field and the fix."""
+
+
+@dataclass(frozen=True)
+class Range:
+    """A continuous axis in SI units: ``n`` evenly spaced values from ``min`` to ``max``
+    (grid; random with ``n``) or uniform draws in [min, max] (random without ``n``)."""
+
+    min: float
+    max: float
+    n: int | None = None
+
+    def values(self, integer: bool = False) -> tuple:
+        if self.n is None:
+            raise ValueError("a range without n has no grid values")
+        v = np.linspace(self.min, self.max, self.n)
+        return tuple(int(round(x)) for x in v) if integer else tuple(float(x) for x in v)
+
+
+Axis = tuple | Range
+
+
+# ------------------------------------------------------------------------------------------------
+# field tables: TOML key (edge units) <-> attribute (SI)
+# ------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _F:
+    key: str                 # TOML key (edge units)
+    attr: str                # attribute (SI)
+    kind: str                # float | int | str | bool | age | path | paths
+    axis: bool = False
+    factor: float = 1.0      # SI = edge / factor  (mm: 1000, deg: 180/pi)
+    lo: float | None = None  # limits in edge units (inclusive)
+    hi: float | None = None
+    choices: tuple | None = None
+    unit: str = ""
+    optional: bool = False   # may be absent (None)
+
+
+_DEG = 180.0 / math.pi
+
+_SYNTH = (
+    _F("age", "age", "age", axis=True, lo=10, hi=18),
+    _F("sex", "sex", "str", axis=True, choices=("F", "M")),
+    _F("stature_mm", "stature_m", "float", axis=True, factor=1000.0, lo=1000, hi=2200, unit="mm",
+       optional=True),
+    _F("stature_percentile", "stature_percentile", "float", axis=True, lo=1, hi=99, optional=True),
+    _F("girth_scale", "girth_scale", "float", axis=True, lo=0.6, hi=1.6),
+    _F("lateral_shift_mm", "lateral_shift_m", "float", axis=True, factor=1000.0, lo=-50, hi=50,
+       unit="mm"),
+    _F("axial_rotation_deg", "axial_rotation_rad", "float", axis=True, factor=_DEG, lo=-30, hi=30,
+       unit="deg"),
+    _F("arms", "arms", "bool"),
+    _F("n_around", "n_around", "int", lo=48, hi=400),
+    _F("dz_mm", "dz_m", "float", factor=1000.0, lo=1, hi=20, unit="mm"),
+    _F("noise_mm", "noise_m", "float", factor=1000.0, lo=0, hi=2, unit="mm"),
+    _F("torso_seed", "torso_seed", "int", lo=0),
+)
+_FILES = (
+    _F("scans", "scans", "paths"),
+    _F("rings", "rings", "paths"),
+    _F("units", "units", "str", choices=("mm", "cm", "m"), optional=True),
+    _F("up", "up", "str", optional=True),
+    _F("front", "front", "str", optional=True),
+)
+_DESIGN = (
+    _F("actuator", "actuator", "str", axis=True),
+    _F("actuator_upper", "actuator_upper", "str", axis=True),
+    _F("task_scale", "task_scale", "float", axis=True, lo=1e-3, hi=5),
+    _F("shared_mid", "shared_mid", "bool", axis=True),
+    _F("symmetric", "symmetric", "bool", axis=True),
+    _F("hole_pitch_mm", "hole_pitch_m", "float", axis=True, factor=1000.0, lo=0, hi=200, unit="mm"),
+    _F("clearance_mm", "clearance_m", "float", axis=True, factor=1000.0, lo=0, hi=100, unit="mm"),
+    _F("actuators_file", "actuators_file", "path", optional=True),
+)
+_OPT = (
+    _F("budget", "budget", "float", axis=True, lo=1e-4, hi=100),
+    _F("objective", "objective", "str", axis=True, choices=("lex", "gci", "force")),
+    _F("seeds", "seeds", "int", axis=True, lo=0, hi=2**31 - 1),
+    _F("polish", "polish", "bool"),
+    _F("suggest_actuators", "suggest_actuators", "bool"),
+    _F("baseline", "baseline", "bool"),
+)
+_OUT = (
+    _F("save_designs", "save_designs", "bool"),
+    _F("batch_size", "batch_size", "int", lo=1, hi=100_000),
+)
+_TOP = (
+    _F("name", "name", "str"),
+    _F("sampling", "sampling", "str", choices=("grid", "random")),
+    _F("n_samples", "n_samples", "int", lo=1, hi=MAX_CASES, optional=True),
+    _F("seed", "seed", "int", lo=0, hi=2**63 - 1),
+)
+
+
+# ------------------------------------------------------------------------------------------------
+# the spec
+# ------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SyntheticPatients:
+    """Synthetic torsos (``scans.synthetic.anthropometric_params`` + ``make_torso``), SI.
+
+    age: years 10..18 or ``"adult"``. stature_m / stature_percentile: at most one of the two
+    (None = the generator's median stature for the age and sex); a percentile p gives
+    median + z(p) * STATURE_SD[sex]. lateral_shift_m / axial_rotation_rad: scoliotic thorax shift
+    (m, + to the patient's left, the generator's convention) and rotation (rad). n_around, dz_m:
+    mesh resolution (coarse defaults: fast, rings within ~1 mm of the fine mesh). noise_m: surface
+    noise s.d.; torso_seed: the generator's seed (noise, holes).
+    """
+
+    age: Axis = (15,)
+    sex: Axis = ("F",)
+    stature_m: Axis | None = None
+    stature_percentile: Axis | None = None
+    girth_scale: Axis = (1.0,)
+    lateral_shift_m: Axis = (0.0,)
+    axial_rotation_rad: Axis = (0.0,)
+    arms: bool = True
+    n_around: int = 120
+    dz_m: float = 0.005
+    noise_m: float = 0.0
+    torso_seed: int = 1
+
+
+@dataclass(frozen=True)
+class FilePatients:
+    """Existing inputs: torso scans (fitted with ``fitting.fit_scan_file``; ``units``/``up``/
+    ``front`` as ``brace-design fit``) and ``rings.json`` files (used as they are). Absolute paths."""
+
+    scans: tuple[str, ...] = ()
+    rings: tuple[str, ...] = ()
+    units: str | None = None
+    up: str | None = None
+    front: str | None = None
+
+
+@dataclass(frozen=True)
+class DesignSpace:
+    """actuator / actuator_upper: catalogue names (``actuators.catalogue``) or names in
+    ``actuators_file`` (``actuators.load_actuators`` format, SI); ``"same"`` = the lower module's.
+    task_scale: factor on the default task ellipsoid (both modules). shared_mid: 18 mounts (True)
+    or 24. hole_pitch_m: 0 = continuous angles, else holes at this pitch (m). clearance_m: ring
+    padding clearance for fitted patients (m; rings.json inputs keep theirs)."""
+
+    actuator: Axis = ("L16-50-150",)
+    actuator_upper: Axis = (SAME,)
+    task_scale: Axis = (1.0,)
+    shared_mid: Axis = (True,)
+    symmetric: Axis = (True,)
+    hole_pitch_m: Axis = (0.0,)
+    clearance_m: Axis = (0.005,)
+    actuators_file: str | None = None
+
+
+@dataclass(frozen=True)
+class OptimiserOptions:
+    """``anchors.optimise.optimise_anchors`` settings: budget (1 ~ 30 s per case on one core of
+    the example), objective, seeds (an axis: one case per seed), polish, catalogue suggestions for
+    modules short of scale 1 (slow; off by default) and the tuned symmetric baseline (its metrics
+    are the ``baseline.*`` / ``ratio.*`` columns, and the search starts from it)."""
+
+    budget: Axis = (0.1,)
+    objective: Axis = ("lex",)
+    seeds: Axis = (0,)
+    polish: bool = True
+    suggest_actuators: bool = False
+    baseline: bool = True
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A design-space sweep (SI units inside). ``sampling``: ``"grid"`` (cartesian product of
+    every axis, the patients listed first) or ``"random"`` (``n_samples`` draws, each axis drawn
+    independently from ``numpy.random.default_rng(seed)``; duplicate draws are merged).
+    ``save_designs``: write each case's design.json; ``batch_size``: rows per Parquet file."""
+
+    name: str = "sweep"
+    sampling: str = "grid"
+    n_samples: int | None = None
+    seed: int = 0
+    synthetic: SyntheticPatients | None = None
+    files: FilePatients | None = None
+    design: DesignSpace = field(default_factory=DesignSpace)
+    optimiser: OptimiserOptions = field(default_factory=OptimiserOptions)
+    save_designs: bool = False
+    batch_size: int = 8
+
+    # -- I/O --------------------------------------------------------------------------------
+    @classmethod
+    def from_toml(cls, path: str | Path) -> "SweepSpec":
+        """Read and check a spec file; relative paths are resolved against its folder."""
+        path = Path(path)
+        try:
+            text = path.read_text()
+        except FileNotFoundError:
+            raise SpecError(f"{path}: no such sweep spec; give a TOML file (see "
+                            "examples/sweeps/example.toml)") from None
+        except (IsADirectoryError, UnicodeDecodeError, PermissionError) as e:
+            raise SpecError(f"{path}: cannot read the sweep spec ({e}); give a TOML file") from None
+        return cls.from_toml_text(text, base_dir=path.parent, where=str(path))
+
+    @classmethod
+    def from_toml_text(cls, text: str, base_dir: str | Path = ".", where: str = "spec") -> "SweepSpec":
+        try:
+            doc = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as e:
+            raise SpecError(f"{where}: not valid TOML ({e}); fix the syntax") from None
+        return cls.from_dict(doc, base_dir=base_dir, where=where)
+
+    @classmethod
+    def from_dict(cls, doc: dict, base_dir: str | Path = ".", where: str = "spec") -> "SweepSpec":
+        """Build from a TOML-shaped dict (edge units: mm, deg). Raises SpecError."""
+        return _from_dict(doc, Path(base_dir), where)
+
+    def to_dict(self) -> dict:
+        """TOML-shaped dict in edge units (mm, deg); ``from_dict(to_dict())`` gives the spec back."""
+        return _to_dict(self)
+
+    def to_toml(self) -> str:
+        """The spec as TOML text (edge units, absolute paths)."""
+        return dumps_toml(self.to_dict(), header=f"brace-design sweep spec {self.name!r} "
+                          "(lengths in mm, angles in degrees)")
+
+    @property
+    def sha256(self) -> str:
+        return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()
+
+    def cases(self) -> list["Case"]:
+        """The cases this spec expands to (see :func:`expand_cases`)."""
+        return expand_cases(self)
+
+
+def load_spec(spec: "SweepSpec | str | Path") -> SweepSpec:
+    """A SweepSpec as is, or read from a TOML path."""
+    return spec if isinstance(spec, SweepSpec) else SweepSpec.from_toml(spec)
+
+
+# ------------------------------------------------------------------------------------------------
+# parsing and checking
+# ------------------------------------------------------------------------------------------------
+
+
+def _fmt(x) -> str:
+    return f"{x:g}" if isinstance(x, float) else repr(x) if isinstance(x, str) else str(x)
+
+
+def _range_hint(f: _F) -> str:
+    if f.choices:
+        return "one of " + ", ".join(repr(c) for c in f.choices)
+    parts = []
+    if f.kind == "age":
+        return "an age in years 10..18 or 'adult'"
+    if f.lo is not None and f.hi is not None:
+        parts.append(f"{_fmt(f.lo)}..{_fmt(f.hi)}{(' ' + f.unit) if f.unit else ''}")
+    elif f.lo is not None:
+        parts.append(f">= {_fmt(f.lo)}{(' ' + f.unit) if f.unit else ''}")
+    return {"float": "a number", "int": "an integer", "bool": "true or false", "str": "a string",
+            "path": "a file path", "paths": "a list of file paths"}[f.kind] + \
+        (f" in {parts[0]}" if parts else "")
+
+
+def _scalar(f: _F, v, name: str, where: str, base: Path):
+    """One edge-unit value -> SI value, or SpecError naming the field and the fix."""
+    bad = SpecError(f"{where}: {name} = {v!r} is not valid; use {_range_hint(f)}")
+    if f.kind == "bool":
+        if not isinstance(v, bool):
+            raise bad
+        return v
+    if f.kind == "str":
+        if not isinstance(v, str) or not v.strip():
+            raise bad
+        if f.choices and v not in f.choices:
+            up = v.upper() if f.attr == "sex" else v
+            if up not in f.choices:
+                raise bad
+            v = up
+        return v
+    if f.kind == "path":
+        if not isinstance(v, str) or not v:
+            raise bad
+        p = (base / v).resolve() if not Path(v).is_absolute() else Path(v)
+        if not p.is_file():
+            raise SpecError(f"{where}: {name} = {v!r}: no such file ({p}); fix the path (relative "
+                            "paths are relative to the spec file)")
+        return str(p)
+    if f.kind == "age":
+        if isinstance(v, str) and v.lower() == "adult":
+            return "adult"
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or v != int(v) or not 10 <= v <= 18:
+            raise bad
+        return int(v)
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise bad
+    if f.kind == "int" and v != int(v):
+        raise bad
+    if (f.lo is not None and v < f.lo) or (f.hi is not None and v > f.hi):
+        raise bad
+    if f.kind == "int":
+        return int(v)
+    return float(v) / f.factor
+
+
+def _value(f: _F, v, name: str, where: str, base: Path):
+    if f.kind == "paths":
+        if isinstance(v, str):
+            v = [v]
+        if not isinstance(v, list):
+            raise SpecError(f"{where}: {name} must be a list of file paths")
+        return tuple(_scalar(dataclasses.replace(f, kind="path"), x, name, where, base) for x in v)
+    if not f.axis:
+        if isinstance(v, (list, dict)):
+            raise SpecError(f"{where}: {name} takes one value, not a list or range; give "
+                            f"{_range_hint(f)}")
+        return _scalar(f, v, name, where, base)
+    if isinstance(v, dict):
+        if f.kind not in ("float", "int", "age"):
+            raise SpecError(f"{where}: {name} cannot be a range; give a list of values")
+        extra = set(v) - {"min", "max", "n"}
+        if extra or not {"min", "max"} <= set(v):
+            raise SpecError(f"{where}: {name} range must be {{min = .., max = .., n = ..}} "
+                            f"(n optional for random sampling); got keys {sorted(v)}")
+        g = dataclasses.replace(f, kind="float" if f.kind == "float" else "int")
+        lo = _scalar(g, v["min"], f"{name}.min", where, base)
+        hi = _scalar(g, v["max"], f"{name}.max", where, base)
+        if hi < lo:
+            raise SpecError(f"{where}: {name} range has max < min; swap them")
+        n = v.get("n")
+        if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
+            raise SpecError(f"{where}: {name}.n = {n!r} must be an integer >= 1")
+        return Range(float(lo), float(hi), n)
+    vals = v if isinstance(v, list) else [v]
+    if not vals:
+        raise SpecError(f"{where}: {name} is an empty list; give at least one value")
+    out = tuple(_scalar(f, x, name, where, base) for x in vals)
+    if len(set(out)) != len(out):
+        raise SpecError(f"{where}: {name} lists a value twice; remove the duplicate")
+    return out
+
+
+def _section(doc: Any, fields: tuple, cls, name: str, where: str, base: Path):
+    if doc is None:
+        return None
+    if not isinstance(doc, dict):
+        raise SpecError(f"{where}: [{name}] must be a table")
+    known = {f.key: f for f in fields}
+    for k in doc:
+        if k not in known:
+            near = [f.key for f in fields if f.key.split("_")[0] == str(k).split("_")[0]]
+            raise SpecError(f"{where}: unknown key {name + '.' if name else ''}{k}; "
+                            + (f"did you mean {near[0]}? " if near else "")
+                            + f"known keys: {', '.join(known)}")
+    kw = {}
+    for k, v in doc.items():
+        f = known[k]
+        kw[f.attr] = _value(f, v, f"{name + '.' if name else ''}{k}", where, base)
+    return cls(**kw)
+
+
+def _from_dict(doc: dict, base: Path, where: str) -> SweepSpec:
+    if not isinstance(doc, dict):
+        raise SpecError(f"{where}: expected a table at the top level")
+    doc = dict(doc)
+    sections = {k: doc.pop(k) for k in ("patients", "design", "optimiser", "output") if k in doc}
+    top = _section(doc, _TOP, dict, "", where, base)
+    pats = sections.get("patients", {})
+    if not isinstance(pats, dict):
+        raise SpecError(f"{where}: [patients] must be a table with [patients.synthetic] and/or "
+                        "[patients.files]")
+    for k in pats:
+        if k not in ("synthetic", "files"):
+            raise SpecError(f"{where}: unknown key patients.{k}; use [patients.synthetic] "
+                            "(generated torsos) or [patients.files] (scans, rings.json)")
+    synth = _section(pats.get("synthetic"), _SYNTH, SyntheticPatients, "patients.synthetic",
+                     where, base)
+    files = _section(pats.get("files"), _FILES, FilePatients, "patients.files", where, base)
+    design = _section(sections.get("design", {}), _DESIGN, DesignSpace, "design", where, base)
+    opt = _section(sections.get("optimiser", {}), _OPT, OptimiserOptions, "optimiser", where, base)
+    out = _section(sections.get("output", {}), _OUT, dict, "output", where, base)
+    spec = SweepSpec(synthetic=synth, files=files, design=design, optimiser=opt,
+                     **top, **out)
+    check_spec(spec, where)
+    return spec
+
+
+def check_spec(spec: SweepSpec, where: str = "spec") -> None:
+    """Cross-field checks (each raises SpecError naming the field and the fix)."""
+    s, fl = spec.synthetic, spec.files
+    n_files = len(fl.scans) + len(fl.rings) if fl else 0
+    if s is None and n_files == 0:
+        raise SpecError(f"{where}: no patients; add [patients.synthetic] (e.g. age = [15]) or "
+                        "[patients.files] scans = [...] / rings = [...]")
+    if s is not None and s.stature_m is not None and s.stature_percentile is not None:
+        raise SpecError(f"{where}: patients.synthetic gives both stature_mm and "
+                        "stature_percentile; keep one")
+    if spec.sampling == "grid":
+        if spec.n_samples is not None:
+            raise SpecError(f"{where}: n_samples is for sampling = 'random'; remove it or set "
+                            "sampling = 'random'")
+        for name, v in _axes(spec):
+            if isinstance(v, Range) and v.n is None:
+                raise SpecError(f"{where}: {name} is a range without n; a grid needs "
+                                "{min = .., max = .., n = ..} (or sampling = 'random')")
+    else:
+        if spec.n_samples is None:
+            raise SpecError(f"{where}: sampling = 'random' needs n_samples (the number of draws)")
+        if s is not None and n_files:
+            raise SpecError(f"{where}: random sampling draws synthetic patients or picks among "
+                            "files, not both; split the spec into two sweeps")
+    from ..actuators import catalogue, load_actuators
+    table = dict(catalogue())
+    if spec.design.actuators_file:
+        table.update(load_actuators(spec.design.actuators_file))
+    for key in ("actuator", "actuator_upper"):
+        v = getattr(spec.design, key)
+        for name in (v if isinstance(v, tuple) else ()):
+            if name not in table and not (key == "actuator_upper" and name == SAME):
+                raise SpecError(f"{where}: design.{key} = {name!r} is not a known actuator; choose "
+                                f"from {', '.join(sorted(table))}"
+                                + (" or 'same'" if key == "actuator_upper" else "")
+                                + " or add it with design.actuators_file")
+    n = count_cases(spec)
+    if n > MAX_CASES:
+        raise SpecError(f"{where}: the spec expands to {n} cases (limit {MAX_CASES}); use fewer "
+                        "values or sampling = 'random'")
+
+
+# ------------------------------------------------------------------------------------------------
+# writing TOML (tomllib only reads)
+# ------------------------------------------------------------------------------------------------
+
+
+def _edge(f: _F, v):
+    """SI value -> edge value (rounded to 12 significant digits so round trips are exact)."""
+    if v is None:
+        return None
+    if isinstance(v, Range):
+        d = {"min": _edge(f, v.min), "max": _edge(f, v.max)}
+        if f.kind in ("int", "age"):
+            d = {k: int(x) for k, x in d.items()}
+        if v.n is not None:
+            d["n"] = v.n
+        return d
+    if isinstance(v, tuple):
+        return [_edge(f, x) for x in v]
+    if f.kind == "float" and isinstance(v, float):
+        return float(f"{v * f.factor:.12g}")
+    return v
+
+
+def _emit(obj, fields) -> dict:
+    out = {}
+    for f in fields:
+        v = obj[f.attr] if isinstance(obj, dict) else getattr(obj, f.attr)
+        if v is None or (f.kind == "paths" and not v):
+            continue
+        out[f.key] = list(v) if f.kind == "paths" else _edge(f, v)
+    return out
+
+
+def _to_dict(spec: SweepSpec) -> dict:
+    top = _emit({"name": spec.name, "sampling": spec.sampling, "n_samples": spec.n_samples,
+                 "seed": spec.seed}, _TOP)
+    doc: dict = dict(top)
+    pats = {}
+    if spec.synthetic is not None:
+        pats["synthetic"] = _emit(spec.synthetic, _SYNTH)
+    if spec.files is not None:
+        pats["files"] = _emit(spec.files, _FILES)
+    doc["patients"] = pats
+    doc["design"] = _emit(spec.design, _DESIGN)
+    doc["optimiser"] = _emit(spec.optimiser, _OPT)
+    doc["output"] = _emit({"save_designs": spec.save_designs, "batch_size": spec.batch_size}, _OUT)
+    return doc
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        r = repr(v)
+        return r if ("." in r or "e" in r or "n" in r) else r + ".0"
+    if isinstance(v, str):
+        return json.dumps(v)  # a JSON string is a valid TOML basic string
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
+    raise TypeError(f"cannot write {type(v).__name__} to TOML")
+
+
+def dumps_toml(doc: dict, header: str = "") -> str:
+    """Minimal TOML writer for spec-shaped dicts: scalars, lists, inline range tables, and nested
+    tables of those (enough for :meth:`SweepSpec.to_toml`)."""
+    lines = [f"# {header}"] if header else []
+
+    def table(d: dict, path: str):
+        simple = {k: v for k, v in d.items() if not (isinstance(v, dict) and not _is_range(v))}
+        sub = {k: v for k, v in d.items() if k not in simple}
+        if path and (simple or not sub):
+            lines.append("")
+            lines.append(f"[{path}]")
+        for k, v in simple.items():
+            lines.append(f"{k} = {_toml_value(v)}")
+        for k, v in sub.items():
+            table(v, f"{path}.{k}" if path else k)
+
+    table(doc, "")
+    return "\n".join(lines) + "\n"
+
+
+def _is_range(d: dict) -> bool:
+    return set(d) <= {"min", "max", "n"} and {"min", "max"} <= set(d)
+
+
+# ------------------------------------------------------------------------------------------------
+# cases
+# ------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Case:
+    """One point of the design space.
+
+    index: position in the spec's expansion. case_id: 16 hex digits of the sha256 of the inputs
+    (file inputs by content hash, actuators by their fields). inputs: flat dict of the row's input
+    columns (SI, units in the names; NaN / "" where not applicable). run: what the worker needs
+    beyond the columns (file paths, generator resolution, actuator datasheets as dicts).
+    """
+
+    index: int
+    case_id: str
+    inputs: dict
+    run: dict
+
+
+def _axes(spec: SweepSpec) -> list[tuple[str, Axis]]:
+    """(name, axis) for every axis, in expansion order (patients first, seeds last)."""
+    out = []
+    if spec.synthetic is not None:
+        for f in _SYNTH:
+            if f.axis and getattr(spec.synthetic, f.attr) is not None:
+                out.append((f"patients.synthetic.{f.key}", getattr(spec.synthetic, f.attr)))
+    for sec, fields, obj in (("design", _DESIGN, spec.design), ("optimiser", _OPT, spec.optimiser)):
+        for f in fields:
+            if f.axis:
+                out.append((f"{sec}.{f.key}", getattr(obj, f.attr)))
+    return out
+
+
+def _file_patients(spec: SweepSpec) -> list[dict]:
+    fl = spec.files
+    if fl is None:
+        return []
+    return ([{"kind": "scan", "path": p} for p in fl.scans]
+            + [{"kind": "rings", "path": p} for p in fl.rings])
+
+
+def _kind_of(name: str) -> str:
+    key = name.rsplit(".", 1)[1]
+    for f in _SYNTH + _DESIGN + _OPT:
+        if f.key == key:
+            return f.kind
+    return "float"
+
+
+def count_cases(spec: SweepSpec) -> int:
+    """Number of cases before duplicate merging (grid: the product of the axis lengths)."""
+    if spec.sampling == "random":
+        return int(spec.n_samples or 0)
+    n = 1
+    pat_axes = [v for k, v in _axes(spec) if k.startswith("patients.")]
+    n_syn = 0
+    if spec.synthetic is not None:
+        n_syn = 1
+        for v in pat_axes:
+            n_syn *= len(v) if isinstance(v, tuple) else int(v.n)
+    n = n_syn + len(_file_patients(spec))
+    for k, v in _axes(spec):
+        if not k.startswith("patients."):
+            n *= len(v) if isinstance(v, tuple) else int(v.n)
+    return n
+
+
+def _grid_values(name: str, v: Axis) -> tuple:
+    if isinstance(v, Range):
+        return v.values(integer=_kind_of(name) in ("int", "age"))
+    return v
+
+
+def _draw(rng: np.random.Generator, name: str, v: Axis):
+    kind = _kind_of(name)
+    if isinstance(v, Range):
+        if v.n is not None:
+            vals = v.values(integer=kind in ("int", "age"))
+            return vals[int(rng.integers(len(vals)))]
+        if kind in ("int", "age"):
+            return int(rng.integers(int(v.min), int(v.max) + 1))
+        return float(rng.uniform(v.min, v.max))
+    return v[int(rng.integers(len(v)))]
+
+
+def expand_cases(spec: SweepSpec) -> list[Case]:
+    """All cases of ``spec``, in a stable order, duplicates (same case id) merged.
+
+    Grid: patients (synthetic product, then files) x design axes x optimiser axes (seeds last).
+    Random: ``n_samples`` draws from ``default_rng(spec.seed)``, axis by axis in a fixed order.
+    """
+    axes = _axes(spec)
+    pat = [(k, v) for k, v in axes if k.startswith("patients.")]
+    rest = [(k, v) for k, v in axes if not k.startswith("patients.")]
+    files = _file_patients(spec)
+    points: list[tuple[dict, dict]] = []  # (patient choice, design choice) by axis name
+    if spec.sampling == "grid":
+        patients = []
+        if spec.synthetic is not None:
+            for combo in itertools.product(*(_grid_values(k, v) for k, v in pat)):
+                patients.append({"kind": "synthetic", **dict(zip((k for k, _ in pat), combo))})
+        patients += files
+        for p in patients:
+            for combo in itertools.product(*(_grid_values(k, v) for k, v in rest)):
+                points.append((p, dict(zip((k for k, _ in rest), combo))))
+    else:
+        rng = np.random.default_rng(spec.seed)
+        for _ in range(int(spec.n_samples)):
+            if spec.synthetic is not None:
+                p = {"kind": "synthetic", **{k: _draw(rng, k, v) for k, v in pat}}
+            else:
+                p = files[int(rng.integers(len(files)))]
+            points.append((p, {k: _draw(rng, k, v) for k, v in rest}))
+    actuators = _actuator_table(spec)
+    cases, seen = [], set()
+    for p, d in points:
+        inputs, run = _case_inputs(spec, p, d, actuators)
+        cid = case_id(inputs, run)
+        if cid in seen:
+            continue
+        seen.add(cid)
+        cases.append(Case(len(cases), cid, inputs, run))
+    return cases
+
+
+def _actuator_table(spec: SweepSpec) -> dict:
+    from ..actuators import catalogue, load_actuators
+    table = dict(catalogue())
+    if spec.design.actuators_file:
+        table.update(load_actuators(spec.design.actuators_file))
+    return table
+
+
+_FILE_SHA: dict = {}
+
+
+def file_sha256(path: str) -> str:
+    st = Path(path).stat()
+    key = (path, st.st_size, st.st_mtime_ns)
+    if key not in _FILE_SHA:
+        _FILE_SHA[key] = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    return _FILE_SHA[key]
+
+
+def synthetic_stature(age, sex: str, stature_m, percentile) -> tuple[float, float]:
+    """(stature m, percentile) for a synthetic patient: given, from the percentile, or the
+    generator's median for the age and sex (percentile 50)."""
+    from scipy.stats import norm
+
+    from ..scans.synthetic import anthropometric_params
+    median = anthropometric_params(age, sex).stature
+    if stature_m is not None:
+        return float(stature_m), float("nan")
+    if percentile is None:
+        return float(median), 50.0
+    return float(median + norm.ppf(percentile / 100.0) * STATURE_SD[sex]), float(percentile)
+
+
+def _case_inputs(spec: SweepSpec, p: dict, d: dict, actuators: dict) -> tuple[dict, dict]:
+    nan = float("nan")
+    S = "patients.synthetic."
+    if p["kind"] == "synthetic":
+        age, sex = p[S + "age"], p[S + "sex"]
+        stature, pct = synthetic_stature(age, sex, p.get(S + "stature_mm"),
+                                         p.get(S + "stature_percentile"))
+        sy = spec.synthetic
+        patient = dict(patient_kind="synthetic", patient_file="", patient_file_sha256="",
+                       age_y=nan if age == "adult" else float(age), adult=age == "adult", sex=sex,
+                       stature_m=stature, stature_percentile=pct,
+                       girth_scale=float(p[S + "girth_scale"]),
+                       lateral_shift_m=float(p[S + "lateral_shift_mm"]),
+                       axial_rotation_rad=float(p[S + "axial_rotation_deg"]))
+        run = {"synthetic": dict(age=age, sex=sex, stature=stature,
+                                 girth_scale=patient["girth_scale"],
+                                 lateral_shift=patient["lateral_shift_m"],
+                                 axial_rotation=patient["axial_rotation_rad"], arms=sy.arms,
+                                 n_around=sy.n_around, dz=sy.dz_m, noise=sy.noise_m,
+                                 seed=sy.torso_seed)}
+        pid = f"synthetic {sex} {'adult' if age == 'adult' else f'{age}y'} {stature * 1000:.0f}mm"
+    else:
+        fl = spec.files
+        sha = file_sha256(p["path"])
+        patient = dict(patient_kind=p["kind"], patient_file=p["path"], patient_file_sha256=sha,
+                       age_y=nan, adult=False, sex="", stature_m=nan, stature_percentile=nan,
+                       girth_scale=nan, lateral_shift_m=nan, axial_rotation_rad=nan)
+        run = {"file": p["path"], "file_kind": p["kind"],
+               "fit": dict(units=fl.units, up=fl.up, front=fl.front)}
+        pid = Path(p["path"]).name
+    act = d["design.actuator"]
+    act_up = d["design.actuator_upper"]
+    act_up = act if act_up == SAME else act_up
+    is_rings = p["kind"] == "rings"
+    inputs = dict(
+        patient=pid, **patient,
+        actuator=act, actuator_upper=act_up,
+        task_scale=float(d["design.task_scale"]),
+        shared_mid=bool(d["design.shared_mid"]), symmetric=bool(d["design.symmetric"]),
+        hole_pitch_m=float(d["design.hole_pitch_mm"]),
+        clearance_m=nan if is_rings else float(d["design.clearance_mm"]),
+        budget=float(d["optimiser.budget"]), objective=d["optimiser.objective"],
+        polish=spec.optimiser.polish, baseline=spec.optimiser.baseline,
+        suggest_actuators=spec.optimiser.suggest_actuators,
+        seed=int(d["optimiser.seeds"]),
+    )
+    run["actuators"] = {"lower": dataclasses.asdict(actuators[act]),
+                        "upper": dataclasses.asdict(actuators[act_up])}
+    return inputs, run
+
+
+def _canon(x):
+    if isinstance(x, float):
+        return "nan" if math.isnan(x) else float(f"{x:.12g}")
+    if isinstance(x, dict):
+        return {k: _canon(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_canon(v) for v in x]
+    return x
+
+
+def case_id(inputs: dict, run: dict) -> str:
+    """16 hex digits of sha256 over the canonical JSON of the case's inputs (floats to 12
+    significant digits; file paths replaced by their content hash; actuator datasheets in full)."""
+    ins = {k: v for k, v in inputs.items() if k not in ("patient_file", "patient")}
+    r = {k: v for k, v in run.items() if k != "file"}
+    text = json.dumps({"inputs": _canon(ins), "run": _canon(r)}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]

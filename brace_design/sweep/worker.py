@@ -1,0 +1,165 @@
+"""One sweep case, start to finish, in whatever process runs it: scan -> rings -> anchors -> row.
+
+:func:`run_case` is a top-level function of an importable module, so it pickles by reference for
+``concurrent.futures`` (spawn start method) and for Dask workers. It never raises for a case's
+own problem: a :class:`~brace_design.errors.BraceDesignError` becomes ``status = "failed"`` with
+its one-line message, any other exception ``status = "error"`` with the exception type (a bug or
+an environment problem, worth reporting); the row is returned either way.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import socket
+import tempfile
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+from ..errors import BraceDesignError
+
+#: prefix of the ring-geometry columns: rings.<level>.{z_m, a_m, b_m}
+RING_COLUMNS = ("z_m", "a_m", "b_m")
+
+
+def package_version() -> str:
+    try:
+        from importlib.metadata import version
+        return version("brace-design")
+    except Exception:  # noqa: BLE001 - not installed: fall back to the source's version
+        from .. import __version__
+        return __version__
+
+
+def _one_line(e: BaseException) -> str:
+    msg = " ".join(str(e).split()) or type(e).__name__
+    return msg if len(msg) <= 2000 else msg[:1997] + "..."
+
+
+def fit_case_rings(case, timings: dict):
+    """RingSet for a case: a synthetic torso written to a temporary PLY (mm) and fitted with
+    ``fitting.fit_scan_file`` (axes given: the generator writes z up, y anterior), a scan file
+    fitted the same way, or a rings.json read as is."""
+    from ..fitting import FitOptions, fit_scan_file
+    from ..io import read_model
+    from ..model import RingSet
+
+    run, ins = case.run, case.inputs
+    t = time.perf_counter()
+    if "synthetic" in run:
+        from ..scans.synthetic import anthropometric_params, make_torso
+        s = dict(run["synthetic"])
+        p = anthropometric_params(s.pop("age"), s.pop("sex"), s.pop("stature"), s.pop("girth_scale"),
+                                  **s)
+        torso = make_torso(p)
+        timings["time_scan_s"] = time.perf_counter() - t
+        with tempfile.TemporaryDirectory(prefix="brace_sweep_") as d:
+            path = torso.save(Path(d) / f"torso_{case.case_id}.ply", units="mm")
+            t = time.perf_counter()
+            rings, _ = fit_scan_file(path, FitOptions(units="mm", up="z", front="y",
+                                                      clearance=ins["clearance_m"]))
+        timings["time_fit_s"] = time.perf_counter() - t
+        return rings
+    timings["time_scan_s"] = 0.0
+    if run["file_kind"] == "rings":
+        rings = read_model(run["file"], RingSet)
+    else:
+        f = run["fit"]
+        rings, _ = fit_scan_file(run["file"], FitOptions(units=f["units"], up=f["up"],
+                                                         front=f["front"],
+                                                         clearance=ins["clearance_m"]))
+    timings["time_fit_s"] = time.perf_counter() - t
+    return rings
+
+
+def design_case(case, rings):
+    """``optimise_anchors`` with the case's settings (threads=1: parallelism is across cases)."""
+    from ..anchors.layout import LayoutOptions
+    from ..anchors.optimise import optimise_anchors
+    from ..model import ActuatorSpec, TaskSpace
+
+    ins = case.inputs
+    acts = {m: ActuatorSpec(**case.run["actuators"][m]) for m in ("lower", "upper")}
+    task = TaskSpace(scale=ins["task_scale"])
+    layout = LayoutOptions(shared_mid=ins["shared_mid"], symmetric=ins["symmetric"],
+                           hole_pitch=ins["hole_pitch_m"] or None)
+    return optimise_anchors(rings, acts["lower"], task=task, actuator_upper=acts["upper"],
+                            layout=layout, objective=ins["objective"], seed=ins["seed"],
+                            budget=ins["budget"], threads=1, polish=ins["polish"],
+                            suggest_actuators=ins["suggest_actuators"], baseline=ins["baseline"])
+
+
+def run_case(case, save_design: bool = False) -> dict:
+    """Run one case. Returns ``{"row": flat dict, "design_json": str | None}``.
+
+    Row: ``case_id``, ``case_index``, the case's input columns (SI), ``status`` (ok / failed /
+    error), ``error`` (one line, None when ok), ``error_type``, ring geometry
+    ``rings.<level>.{z_m, a_m, b_m}`` (patient frame, inner ellipse), the design's metrics (the
+    ``BraceDesign.metrics`` names: ``lower.scale``, ``baseline.upper.gci``, ``ratio.lower.scale``
+    ..., all float), ``min_scale`` (the smaller module scale), timings (s), ``worker``,
+    ``finished_utc`` and ``brace_design_version``.
+    """
+    t0 = time.perf_counter()
+    timings: dict = {}
+    row = {"case_id": case.case_id, "case_index": case.index, **case.inputs}
+    design_json = None
+    rings = None
+    try:
+        rings = fit_case_rings(case, timings)
+        t = time.perf_counter()
+        design = design_case(case, rings)
+        timings["time_optimise_s"] = time.perf_counter() - t
+        metrics = {k: float(v) for k, v in design.metrics.items() if k != "optimise_time_s"}
+        row.update(status="ok", error=None, error_type=None)
+        row["min_scale"] = min(metrics["lower.scale"], metrics["upper.scale"])
+        if save_design:
+            from ..model import to_json
+            design_json = to_json(design)
+    except BraceDesignError as e:
+        row.update(status="failed", error=_one_line(e), error_type=type(e).__name__)
+        metrics = {}
+    except Exception as e:  # noqa: BLE001 - a case's crash is a row, not the sweep's end
+        row.update(status="error", error=f"{type(e).__name__}: {_one_line(e)}",
+                   error_type=type(e).__name__)
+        metrics = {}
+    if rings is not None:
+        for lvl in ("pelvic", "mid", "upper"):
+            r = rings[lvl]
+            row[f"rings.{lvl}.z_m"] = float(r.p_PR[2])
+            row[f"rings.{lvl}.a_m"] = float(r.a)
+            row[f"rings.{lvl}.b_m"] = float(r.b)
+    row.update(metrics)
+    for k in ("time_scan_s", "time_fit_s", "time_optimise_s"):
+        row[k] = float(timings.get(k, math.nan))
+    row["time_total_s"] = time.perf_counter() - t0
+    row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
+    row["finished_utc"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    row["brace_design_version"] = package_version()
+    return {"row": row, "design_json": design_json}
+
+
+def error_result(case, exc: BaseException) -> dict:
+    """The row of a case whose worker could not return one (a Dask worker died on it ...)."""
+    row = {"case_id": case.case_id, "case_index": case.index, **case.inputs, "status": "error",
+           "error": f"{type(exc).__name__}: {_one_line(exc)} (the worker running this case died "
+                    "or was lost; rerun with --resume --retry-failed)",
+           "error_type": type(exc).__name__}
+    for k in ("time_scan_s", "time_fit_s", "time_optimise_s", "time_total_s"):
+        row[k] = math.nan
+    row.update(worker="", finished_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+               brace_design_version=package_version())
+    return {"row": row, "design_json": None}
+
+
+#: BLAS/OpenMP thread variables set to 1 in each worker process (parallelism is across cases)
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+               "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
+
+
+def init_worker() -> None:
+    """Process-pool initializer: one BLAS thread per worker. This module imports no numpy, so
+    under the spawn start method this runs before numpy loads (unless the main script imports it
+    at top level, in which case the BLAS pool keeps its default size)."""
+    for v in THREAD_VARS:
+        os.environ.setdefault(v, "1")
