@@ -12,7 +12,7 @@ import sys
 
 import typer
 
-from .commands import control_study, export, fit, optimise, run, simulate, view
+from .commands import control_study, export, fit, optimise, run, simulate, sweep, view
 from .errors import BraceDesignError
 
 app = typer.Typer(
@@ -24,7 +24,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
-for _module in (fit, optimise, export, simulate, control_study, run, view):
+for _module in (fit, optimise, export, simulate, control_study, run, view, sweep):
     _module.register(app)
 
 

@@ -208,7 +208,7 @@ _ITER = {"serial": _iter_serial, "local": _iter_local, "dask": _iter_dask}
 # ------------------------------------------------------------------------------------------------
 
 
-def _check_out_dir(out: Path, resume: bool) -> None:
+def check_out_dir(out: Path, resume: bool) -> None:
     if not out.exists():
         return
     if not out.is_dir():
@@ -266,7 +266,7 @@ def run_sweep(spec: SweepSpec | str | Path, out_dir: str | Path, executor: str =
     save = spec.save_designs if save_designs is None else bool(save_designs)
     batch = batch_size or spec.batch_size
     out = Path(out_dir).absolute()
-    _check_out_dir(out, resume)
+    check_out_dir(out, resume)
     cases = spec.cases()
     done = _res.done_case_ids(out, include_failed=not retry_failed) if out.exists() else set()
     todo = [c for c in cases if c.case_id not in done]
