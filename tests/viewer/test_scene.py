@@ -1,0 +1,243 @@
+"""The pure scene description against independent computations (no server)."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from brace_design.kinematics import BraceKinematics, leg_lengths, segment_distance
+from brace_design.kinematics.taskspace import displaced_pose
+from brace_design.model import RING_LEVELS
+from brace_design.viewer.scene import (AMBER, GREEN, RED, BracePose, build_scene, closest_points,
+                                       jump_targets, pose_view, ring_band_mesh, slider_ranges,
+                                       z_to_wxyz)
+
+
+def _rods(view):
+    return [c for c in view.legs if c.kind == "rod"]
+
+
+def _random_q(design, module, rng, frac=1.0):
+    r = slider_ranges(design, module) * frac
+    return rng.uniform(r[:, 0], r[:, 1])
+
+
+def test_home_legs_run_between_the_mounts_joint_centres(design):
+    view = build_scene(design).home
+    rods = _rods(view)
+    assert len(rods) == 12 and len(view.joints) == 24
+    seen = 0
+    for mount in design.mounts:
+        T = design.rings[mount.ring].T_PR
+        for j in mount.joints:
+            k = 6 * ("lower", "upper").index(j.module) + j.leg
+            c = T[:3, :3] @ j.p_R + T[:3, 3]
+            end = rods[k].start if j.end == "base" else rods[k].end
+            np.testing.assert_allclose(end, c, atol=1e-12)
+            seen += 1
+    assert seen == 24
+    np.testing.assert_allclose([r.length for r in rods], BraceKinematics.from_design(design).home_lengths(),
+                               atol=1e-12)
+    # at home the ring meshes do not move
+    for lvl in RING_LEVELS:
+        np.testing.assert_allclose(view.ring_delta[lvl], np.eye(4), atol=1e-12)
+
+
+def test_slider_pose_lengths_are_the_engines_ik_and_rings_its_fk(design):
+    rng = np.random.default_rng(3)
+    bk = BraceKinematics.from_design(design)
+    for _ in range(12):
+        q_lo, q_up = _random_q(design, "lower", rng), _random_q(design, "upper", rng)
+        view = pose_view(design, BracePose.from_displacements(design, q_lo, q_up))
+        # per-module IK, computed independently of the chain (module pose = displaced home)
+        L_lo = leg_lengths(design.lower.p_base, design.lower.p_platform, displaced_pose(design.lower.T_home, q_lo))
+        L_up = leg_lengths(design.upper.p_base, design.upper.p_platform, displaced_pose(design.upper.T_home, q_up))
+        np.testing.assert_allclose(view.L, np.concatenate([L_lo, L_up]), atol=1e-12)
+        # the drawn cylinders have those lengths
+        np.testing.assert_allclose([r.length for r in _rods(view)], view.L, atol=1e-12)
+        # FK of the drawn lengths returns the drawn ring frames
+        fk = bk.forward(np.array([r.length for r in _rods(view)]), L_min=None, L_max=None)
+        assert fk.status == 0
+        np.testing.assert_allclose(fk.T_mid, view.ring_T["mid"], atol=1e-9)
+        np.testing.assert_allclose(fk.T_upper, view.ring_T["upper"], atol=1e-9)
+        # meshes placed at T_PR follow the ring frame
+        for lvl in RING_LEVELS:
+            np.testing.assert_allclose(view.ring_delta[lvl] @ design.rings[lvl].T_PR, view.ring_T[lvl],
+                                       atol=1e-12)
+        # and the pose maps back to the slider values
+        q2 = view.pose.displacements(design)
+        np.testing.assert_allclose(np.concatenate(q2), np.concatenate([q_lo, q_up]), atol=1e-12)
+
+
+def test_upper_ring_rides_on_the_mid_ring(design):
+    q = np.array([0.01, -0.005, 0.003, 0.02, -0.03, 0.05])
+    view = pose_view(design, BracePose.from_displacements(design, q, None))
+    home = pose_view(design)
+    # the upper module is not displaced: its six lengths do not change, the upper ring moves rigidly
+    np.testing.assert_allclose(view.L[6:], home.L[6:], atol=1e-12)
+    np.testing.assert_allclose(view.ring_delta["upper"], view.ring_delta["mid"], atol=1e-12)
+    assert not np.allclose(view.L[:6], home.L[:6])
+
+
+def _first_stroke_exit(design, module, direction):
+    """Scale s at which a leg of ``module`` first leaves its stroke along q = s * direction, by
+    bisection on the module's own IK (not the viewer's)."""
+    g = design.module(module)
+
+    def worst(s):
+        L = leg_lengths(g.p_base, g.p_platform, displaced_pose(g.T_home, s * direction))
+        return np.minimum(L - g.actuator.L_min, g.actuator.L_max - L).min()
+    lo, hi = 0.0, 1.0
+    while worst(hi) >= 0:
+        hi *= 2
+        assert hi < 1e3
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if worst(mid) >= 0 else (lo, mid)
+    return lo, hi
+
+
+@pytest.mark.parametrize("module,axis", [("lower", 2), ("upper", 0), ("upper", 5)])
+def test_legs_turn_red_exactly_when_they_leave_the_stroke(design, module, axis):
+    d = np.zeros(6)
+    d[axis] = 0.01 if axis < 3 else np.deg2rad(1.0)
+    lo, hi = _first_stroke_exit(design, module, d)
+    qs = {"lower": None, "upper": None}
+    colours = {}
+    for s in (lo, hi):
+        qs[module] = s * d
+        view = pose_view(design, BracePose.from_displacements(design, qs["lower"], qs["upper"]))
+        colours[s] = [r.color for r in _rods(view)]
+        assert [b.color for b in view.legs if b.kind == "body"] == colours[s]
+    assert RED not in colours[lo]
+    assert RED in colours[hi]
+    k = [i for i, c in enumerate(colours[hi]) if c == RED]
+    assert all(6 * ("lower", "upper").index(module) <= i < 6 * ("lower", "upper").index(module) + 6 for i in k)
+
+
+def test_colours_follow_the_stroke_limits_at_random_poses(design):
+    rng = np.random.default_rng(7)
+    g = design.lower
+    n_red = n_amber = 0
+    for _ in range(60):
+        q_lo, q_up = _random_q(design, "lower", rng, 2.5), _random_q(design, "upper", rng, 2.5)
+        view = pose_view(design, BracePose.from_displacements(design, q_lo, q_up))
+        for r in _rods(view):
+            act = design.module(("lower", "upper")[r.leg // 6]).actuator
+            L = r.length
+            want = RED if (L < act.L_min or L > act.L_max) else \
+                AMBER if min(L - act.L_min, act.L_max - L) < 0.005 else GREEN
+            assert r.color == want
+            n_red += want == RED
+            n_amber += want == AMBER
+        assert any("stroke" in v for v in view.violations) == any(r.color == RED for r in _rods(view))
+    assert n_red > 0 and n_amber > 0 and g.actuator.L_min > 0   # the sample reached every colour
+
+
+def test_leg_leg_clearance_markers_and_violations():
+    from brace_design.anchors.baseline import symmetric_design
+    from brace_design.examples import girl_158_rings
+    from brace_design.kinematics import leg_leg_distances
+    from brace_design.kinematics.interference import LEG_PAIRS
+
+    base = symmetric_design(girl_158_rings())
+    fat = dataclasses.replace(base.lower.actuator, body_diameter=0.09)   # 90 mm bodies collide
+    d = symmetric_design(girl_158_rings(), actuator=fat)
+    view = pose_view(d)
+    dist = np.stack([leg_leg_distances(d.lower, d.lower.T_home[None])[0],
+                     leg_leg_distances(d.upper, d.upper.T_home[None])[0]])
+    np.testing.assert_allclose(view.clearance, dist - 0.09, atol=1e-12)
+    overl = [(m, p) for m in range(2) for p in range(15) if view.clearance[m, p] < 0]
+    assert overl, "90 mm bodies should overlap somewhere"
+    assert sum("leg-leg" in v for v in view.violations) == len(overl)
+    n_close = int((view.clearance < 0.005).sum())
+    assert len(view.markers.points) == n_close
+    # each marker joins the closest points: its length is the engine's axis distance
+    close = [(m, p) for m in range(2) for p in range(15) if view.clearance[m, p] < 0.005]
+    for seg, col, (m, p) in zip(view.markers.points, view.markers.colors, close):
+        assert np.linalg.norm(seg[1] - seg[0]) == pytest.approx(dist[m, p], abs=1e-7)
+        assert tuple(col) == (RED if view.clearance[m, p] < 0 else AMBER)
+        i, j = LEG_PAIRS[p]
+        assert f"legs {i}-{j}" in view.markers.labels[close.index((m, p))]
+
+
+def test_closest_points_match_segment_distance():
+    rng = np.random.default_rng(0)
+    P0, P1, Q0, Q1 = rng.normal(size=(4, 500, 3))
+    Q1[:50] = Q0[:50] + (P1[:50] - P0[:50]) * 0.7          # parallel pairs
+    Q1[50:60] = Q0[50:60]                                   # degenerate (a point)
+    X, Y = closest_points(P0, P1, Q0, Q1)
+    np.testing.assert_allclose(np.linalg.norm(X - Y, axis=-1), segment_distance(P0, P1, Q0, Q1), atol=1e-9)
+
+
+def test_joint_markers_flag_bends_beyond_the_limit(design):
+    d = dataclasses.replace(design, lower=dataclasses.replace(design.lower, bend_limit=np.deg2rad(3.0)))
+    q = np.array([0.0, 0.0, 0.0, np.deg2rad(6.0), 0.0, 0.0])
+    view = pose_view(d, BracePose.from_displacements(d, q, None))
+    rods = _rods(view)
+    home = _rods(pose_view(d))
+    T_lo = np.asarray(view.ring_T["mid"])
+    for k in range(6):
+        # base axis (axis_base None): the home leg direction; the platform axis turns with the ring
+        u = (rods[k].end - rods[k].start) / rods[k].length
+        u0 = (home[k].end - home[k].start) / home[k].length
+        ang_b = np.arccos(np.clip(u @ u0, -1, 1))
+        R_delta = T_lo[:3, :3] @ d.rings.mid.R_PR.T
+        ang_p = np.arccos(np.clip(u @ (R_delta @ u0), -1, 1))
+        np.testing.assert_allclose(view.bend[k], [ang_b, ang_p], atol=1e-9)
+        for e, ang in enumerate((ang_b, ang_p)):
+            sph = view.joints[2 * k + e]
+            assert sph.color == (RED if ang > np.deg2rad(3) else AMBER if ang > np.deg2rad(3) - np.deg2rad(5)
+                                 else GREEN)
+    assert any("U-joint bend" in v for v in view.violations)
+
+
+def test_ring_band_mesh_is_a_closed_band_of_the_right_volume(design):
+    import trimesh
+
+    from brace_design.scans.synthetic import ellipse_perimeter
+
+    for ring in design.rings:
+        V, F = ring_band_mesh(ring, n=720)
+        m = trimesh.Trimesh(V, F, process=True)
+        assert m.is_watertight and m.is_winding_consistent and m.volume > 0
+        # Steiner: area between an ellipse and its offset by t is P t + pi t^2
+        t, w = ring.thickness, ring.band_width
+        want = (ellipse_perimeter(ring.a, ring.b) * t + np.pi * t * t) * w
+        assert m.volume == pytest.approx(want, rel=2e-4)
+        # the inner surface lies on the ring's inner ellipse, in the ring frame
+        Vr = (V - ring.p_PR) @ ring.R_PR
+        inner = Vr[: 720]
+        np.testing.assert_allclose((inner[:, 0] / ring.a) ** 2 + (inner[:, 1] / ring.b) ** 2, 1, atol=1e-12)
+
+
+def test_z_to_wxyz_turns_z_onto_the_leg():
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(1)
+    for d in list(rng.normal(size=(50, 3))) + [np.array([0, 0, -2.0]), np.array([0, 0, 3.0])]:
+        w, x, y, z = z_to_wxyz(d)
+        R = Rotation.from_quat([x, y, z, w]).as_matrix()
+        np.testing.assert_allclose(R @ [0, 0, 1], d / np.linalg.norm(d), atol=1e-12)
+
+
+def test_slider_ranges_and_jump_targets(design):
+    task = design.task_lower
+    r = slider_ranges(design, "lower")
+    np.testing.assert_allclose(r[:, 1], 1.5 * task.semi_axes * task.scale + task.centre)
+    assert np.all(r[:, 0] <= 0) and np.all(r[:, 1] >= 0)
+    t = jump_targets(design, "lower")
+    assert np.all(t["home"] == 0)
+    g = design.lower
+    extremes = [k for k in t if k[0] in "+-"]
+    assert len(extremes) == 12
+    margins = {}
+    for k, q in t.items():
+        z = (q - task.centre) / (task.semi_axes * task.scale)
+        if k in extremes:
+            assert np.sum(z ** 2) == pytest.approx(1.0)
+        L = leg_lengths(g.p_base, g.p_platform, displaced_pose(g.T_home, q))
+        margins[k] = np.minimum(L - g.actuator.L_min, g.actuator.L_max - L).min()
+    assert np.sum(((t["worst sampled (stroke)"] - task.centre) / task.semi_axes) ** 2) <= 1 + 1e-9
+    assert margins["worst sampled (stroke)"] <= min(margins[k] for k in extremes) + 1e-12
