@@ -216,6 +216,7 @@ def load_kit(kit_dir: str | Path, design: BraceDesign) -> tuple[tuple[KitMesh, .
         except Exception as err:  # noqa: BLE001 - any parser failure is a bad file to the user
             raise BraceDesignError(f"{f}: cannot be read as STL ({type(err).__name__}); re-run "
                                    "`brace-design export`") from None
+        mesh.merge_vertices()              # STL repeats each vertex per face: 3x less to send
         M = T_PR @ np.linalg.inv(T_print)
         V = np.asarray(mesh.vertices, float) * 1e-3
         out.append(KitMesh(name, kind, ring, V @ M[:3, :3].T + M[:3, 3], np.asarray(mesh.faces)))
