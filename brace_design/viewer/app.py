@@ -300,8 +300,15 @@ def start_server(scene: Scene, *, host: str = "127.0.0.1", port: int = 8080, sim
 
 
 def serve_forever(server, app: ViewerApp, fps: float = 30.0) -> None:
-    """Block, advancing playback, until Ctrl-C; then stop the server."""
+    """Block, advancing playback, until Ctrl-C (or SIGTERM); then stop the server."""
+    import signal
+
     dt = 1.0 / fps
+    old = None
+    if threading.current_thread() is threading.main_thread():
+        def _term(signum, frame):
+            raise KeyboardInterrupt
+        old = signal.signal(signal.SIGTERM, _term)
     try:
         last = time.perf_counter()
         while True:
@@ -313,3 +320,5 @@ def serve_forever(server, app: ViewerApp, fps: float = 30.0) -> None:
         pass
     finally:
         server.stop()
+        if old is not None:
+            signal.signal(signal.SIGTERM, old)
