@@ -1,0 +1,123 @@
+"""Running sweeps: the local pool and Dask give the same rows; a row equals an independent direct
+run of the same case through fit_scan_file + optimise_anchors; failing cases are rows with their
+message while the others finish; the manifest and the dataset are whole."""
+
+import json
+import math
+
+import pyarrow.parquet as pq
+import pytest
+
+from brace_design.sweep import load_results, to_numpy
+from brace_design.sweep.results import part_files
+
+
+def test_local_run_rows_and_summary(local_run, tiny_spec):
+    out, summary, seen = local_run
+    t = load_results(out)
+    assert t.num_rows == 4 == summary.n_cases == summary.n_run
+    assert summary.n_skipped == 0 and summary.n_ok == 2 and summary.n_failed == 2
+    assert summary.n_error == 0
+    assert [d for d, _, _ in seen] == [1, 2, 3, 4] and {tt for _, tt, _ in seen} == {4}
+    assert {c for _, _, c in seen} == {c.case_id for c in tiny_spec.cases()}
+    rows = {r["case_id"]: r for r in t.to_pylist()}
+    for c in tiny_spec.cases():
+        r = rows[c.case_id]
+        assert r["case_index"] == c.index and r["seed"] == c.inputs["seed"]
+        assert r["stature_m"] == 1.58 and r["task_scale"] == 0.3 and r["budget"] == 0.02
+    # the best / worst scale in the summary are the ok rows' min over modules
+    ok = [r for r in rows.values() if r["status"] == "ok"]
+    for r in ok:
+        assert r["min_scale"] == min(r["lower.scale"], r["upper.scale"])
+    assert summary.best[1] == max(r["min_scale"] for r in ok)
+    assert summary.worst[1] == min(r["min_scale"] for r in ok)
+    assert math.isfinite(summary.median_case_s) and summary.median_case_s > 0
+    # batch_size 3: two part files (3 + 1 rows), no temporaries left
+    parts = part_files(out)
+    assert sorted(pq.read_metadata(p).num_rows for p in parts) == [1, 3]
+    assert not list((out / "results").glob(".*"))
+
+
+def _direct_rings(tmp_path):
+    from brace_design.fitting import FitOptions, fit_scan_file
+    from brace_design.scans.synthetic import anthropometric_params, make_torso
+    p = anthropometric_params(15, "F", stature=1.58, girth_scale=0.92, n_around=120, dz=0.005,
+                              seed=1)
+    path = make_torso(p).save(tmp_path / "torso.ply", units="mm")
+    return fit_scan_file(path, FitOptions(up="z", front="y", clearance=0.005))[0]
+
+
+def test_failing_case_is_a_row_with_its_message(local_run, tmp_path):
+    from brace_design.anchors.optimise import optimise_anchors
+    from brace_design.errors import DesignError
+    from brace_design.model import ActuatorSpec
+    # the message optimise_anchors itself gives for this actuator on these rings
+    with pytest.raises(DesignError) as e:
+        optimise_anchors(_direct_rings(tmp_path), ActuatorSpec("too-long", 0.5, 0.05, 200.0, 0.008),
+                         threads=1)
+    expected = " ".join(str(e.value).split())
+    t = load_results(local_run[0])
+    failed = [r for r in t.to_pylist() if r["status"] == "failed"]
+    assert len(failed) == 2 and {r["actuator"] for r in failed} == {"too-long"}
+    for r in failed:
+        assert r["error_type"] == "DesignError"
+        assert r["error"] == expected and "too-long" in r["error"] and "\n" not in r["error"]
+        assert r["lower.scale"] is None and r["min_scale"] is None
+        assert r["rings.mid.z_m"] > 0.1  # the rings were fitted before the design failed
+    ok = [r for r in t.to_pylist() if r["status"] == "ok"]
+    assert len(ok) == 2 and all(r["error"] is None for r in ok)
+    assert all(0 <= r["lower.scale"] <= 1 and r["baseline.lower.scale"] is not None for r in ok)
+
+
+def test_manifest_and_spec_beside_the_results(local_run, tiny_spec):
+    out, summary, _ = local_run
+    from brace_design.sweep import SweepSpec
+    assert SweepSpec.from_toml(out / "spec.toml") == tiny_spec
+    m = json.loads((out / "sweep.json").read_text())
+    assert m["spec_sha256"] == tiny_spec.sha256 and m["seed"] == tiny_spec.seed
+    assert m["n_cases"] == 4
+    run = m["runs"][-1]
+    assert run["status"] == "finished" and run["cases_run"] == 4 and run["ok"] == 2
+    assert run["executor"] == "local" and run["workers"] == 2
+    assert run["versions"]["brace-design"] and run["versions"]["pyarrow"]
+    assert run["machine"]["nproc"] >= 1 and run["started_utc"] <= run["ended_utc"]
+
+
+def test_local_and_dask_give_identical_rows(local_run, dask_run, H):
+    a = H.stable_rows(load_results(local_run[0]))
+    b = H.stable_rows(load_results(dask_run[0]))
+    assert a.keys() == b.keys()
+    for cid in a:
+        assert a[cid] == b[cid], cid
+    assert dask_run[1].n_ok == 2 and dask_run[1].n_failed == 2
+    m = json.loads((dask_run[0] / "sweep.json").read_text())
+    assert m["runs"][-1]["executor"] == "dask"
+    assert m["runs"][-1]["dask"]["dask_worker_threads"] == 2
+
+
+def test_row_equals_a_direct_run_of_the_case(local_run, tiny_spec, tmp_path):
+    """Independent path: build the torso, fit it and optimise with the public stage functions
+    (not the sweep's worker) and compare every metric."""
+    from brace_design.anchors.optimise import optimise_anchors
+    from brace_design.model import TaskSpace
+
+    t = load_results(local_run[0])
+    row = next(r for r in t.to_pylist() if r["status"] == "ok" and r["seed"] == 1)
+    rings = _direct_rings(tmp_path)
+    d = optimise_anchors(rings, "L16-50-150", task=TaskSpace(scale=0.3), seed=1, budget=0.02,
+                         threads=1, polish=False, suggest_actuators=False)
+    assert row["rings.upper.z_m"] == float(rings.upper.p_PR[2])
+    n = 0
+    for k, v in d.metrics.items():
+        if k == "optimise_time_s":
+            continue
+        assert row[k] == pytest.approx(float(v), rel=1e-12, abs=1e-12), k
+        n += 1
+    assert n > 50
+
+
+def test_to_numpy(local_run):
+    arr = to_numpy(load_results(local_run[0]))
+    assert arr["lower.scale"].dtype == float and arr["lower.scale"].shape == (4,)
+    assert int(math.fsum(~(arr["lower.scale"] == arr["lower.scale"]))) == 2  # NaN for failed
+    assert list(arr["case_index"]) == [0, 1, 2, 3]
