@@ -23,7 +23,7 @@ import numpy as np
 
 from ..model import MODULE_NAMES, RING_LEVELS
 from .scene import (BracePose, CylinderPrim, MeshPrim, PointsPrim, PoseView, Scene, jump_targets,
-                    matrix_to_wxyz, pose_view, slider_ranges)
+                    matrix_to_wxyz, slider_ranges)
 
 __all__ = ["ViewerApp", "start_server", "readout_markdown"]
 
@@ -59,12 +59,19 @@ def readout_markdown(view: PoseView, design, extra: str = "") -> str:
                      f"{np.rad2deg(view.bend[6 * m:6 * m + 6].max()):.1f} deg "
                      f"(limit {np.rad2deg(geom.bend_limit):.0f})")
         lines.append("")
+    if view.torso is not None:
+        k = int(np.argmin(view.torso))
+        lines.append(f"leg-scan clearance: closest {MODULE_NAMES[k // 6]} leg {k % 6} at "
+                     f"{view.torso[k] * 1e3:+.1f} mm (nearest-vertex distance, within about half the "
+                     f"scan's vertex spacing)")
+        lines.append("")
     if view.violations:
         lines.append("**Violated:**")
         lines.append("")
         lines += [f"- {v}" for v in view.violations]
     else:
-        lines.append("No constraint violated (stroke, U-joint bend, leg-leg).")
+        lines.append("No constraint violated (stroke, U-joint bend, leg-leg"
+                     + (", leg-scan)." if view.torso is not None else ")."))
     if extra:
         lines += ["", extra]
     return "\n".join(lines)
@@ -231,7 +238,7 @@ class ViewerApp:
     def apply(self, pose: BracePose) -> PoseView:
         """Recompute the pose view (engine IK and checks) and update the nodes."""
         with self._lock:
-            view = pose_view(self.design, pose)
+            view = self.scene.update(pose)
             self._show(view)
             return view
 

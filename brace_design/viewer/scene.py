@@ -30,7 +30,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..kinematics import BraceKinematics, check_interference, leg_segments, matrix_to_pose
+from ..kinematics import (BraceKinematics, check_interference, leg_segments, leg_torso_clearance,
+                          matrix_to_pose)
 from ..kinematics.interference import LEG_PAIRS
 from ..kinematics.metrics import stroke_margin
 from ..kinematics.taskspace import displaced_pose
@@ -38,7 +39,7 @@ from ..model import MODULE_NAMES, RING_LEVELS, BraceDesign, Ring
 
 __all__ = ["GREEN", "AMBER", "RED", "STROKE_WARN", "BEND_WARN", "CLEARANCE_WARN",
            "MeshPrim", "PointsPrim", "CylinderPrim", "SpherePrim", "SegmentsPrim", "FramePrim",
-           "BracePose", "PoseView", "Scene", "ScanGeometry", "KitMesh",
+           "BracePose", "PoseView", "Scene", "ScanGeometry", "KitMesh", "TorsoDistance",
            "build_scene", "pose_view", "ring_band_mesh", "status_colour", "leg_status",
            "slider_ranges", "jump_targets", "z_to_wxyz", "matrix_to_wxyz", "closest_points"]
 
@@ -206,6 +207,42 @@ class KitMesh:
         object.__setattr__(self, "faces", _ro(self.faces, np.int64))
 
 
+class TorsoDistance:
+    """Signed distance (m, > 0 outside the body) from points in P to a scan mesh, for the engine's
+    ``leg_torso_clearance``: the distance to the nearest scan vertex, signed by that vertex's
+    area-weighted normal. Over-estimates the true point-surface distance by at most about half
+    the vertex spacing (``spacing / 2``, reported in the readout); cheap enough (a k-d tree query)
+    to run on every slider move. ``inside``: (K, 3) points known to be inside the trunk (the ring
+    centres) that fix the normals' orientation."""
+
+    def __init__(self, scan: ScanGeometry, inside: np.ndarray):
+        from scipy.spatial import cKDTree
+
+        if scan.faces is None:
+            raise ValueError("a point-cloud scan has no surface normals")
+        V, F = np.asarray(scan.vertices), np.asarray(scan.faces)
+        fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])       # 2 x area x normal
+        n = np.zeros_like(V)
+        for c in range(3):
+            np.add.at(n, F[:, c], fn)
+        used = np.linalg.norm(n, axis=1) > 0
+        self.vertices = V[used]
+        self.normals = n[used] / np.linalg.norm(n[used], axis=1, keepdims=True)
+        self.tree = cKDTree(self.vertices)
+        e = np.linalg.norm(V[F[:, 0]] - V[F[:, 1]], axis=1)
+        self.spacing = float(np.median(e))
+        self._sign = 1.0
+        if np.median(self(np.asarray(inside, float).reshape(-1, 3))) > 0:
+            self._sign = -1.0                     # normals point into the body: flip
+
+    def __call__(self, points: np.ndarray) -> np.ndarray:
+        """(M, 3) points in P (m) -> (M,) signed distances (m), > 0 outside."""
+        P = np.asarray(points, float).reshape(-1, 3)
+        d, i = self.tree.query(P)
+        side = np.einsum("ij,ij->i", P - self.vertices[i], self.normals[i])
+        return self._sign * np.where(side >= 0, 1.0, -1.0) * d
+
+
 # ---------------------------------------------------------------------------------- helpers
 def z_to_wxyz(d: np.ndarray) -> np.ndarray:
     """(4,) quaternion (w, x, y, z) of the shortest rotation taking +z onto direction ``d`` (3,)."""
@@ -370,7 +407,8 @@ class PoseView:
     platform; bend_limit: (12,). clearance: (2, 15) body-to-body clearance (m, axis distance minus
     ``body_diameter``) of the pairs ``LEG_PAIRS`` per module (< 0 = bodies overlap).
     legs: 12 rods + 12 bodies; joints: 24 spheres; markers: clearance segments (may be empty).
-    violations: one line per violated constraint (mm, deg).
+    violations: one line per violated constraint (mm, deg). torso: (12,) leg body to scan
+    clearance (m, ``leg_torso_clearance``) or None without a scan mesh.
     """
 
     pose: BracePose
@@ -386,6 +424,7 @@ class PoseView:
     joints: tuple[SpherePrim, ...]
     markers: SegmentsPrim
     violations: tuple[str, ...]
+    torso: np.ndarray | None = None
 
     @property
     def ok(self) -> bool:
@@ -396,8 +435,14 @@ def _leg_label(k: int) -> str:
     return f"{MODULE_NAMES[k // 6]} leg {k % 6}"
 
 
-def pose_view(design: BraceDesign, pose: BracePose | None = None) -> PoseView:
-    """Legs, joints, clearance markers and the engine's checks for ``pose`` (default: home)."""
+TORSO_MARGIN = 0.005   #: m, required leg-torso clearance (the engine's ``check_interference`` default)
+
+
+def pose_view(design: BraceDesign, pose: BracePose | None = None,
+              torso: TorsoDistance | None = None) -> PoseView:
+    """Legs, joints, clearance markers and the engine's checks for ``pose`` (default: home).
+    With ``torso`` (a signed distance to the scan) the legs' torso clearance is checked too
+    (``kinematics.leg_torso_clearance``, required ``TORSO_MARGIN``)."""
     pose = pose or BracePose.home(design)
     bk = BraceKinematics.from_design(design)
     T_pel = np.asarray(design.rings.pelvic.T_PR)
@@ -430,6 +475,10 @@ def pose_view(design: BraceDesign, pose: BracePose | None = None) -> PoseView:
         bodies_S[6 * m:6 * m + 6] = S[0] @ Tl[:3, :3].T + Tl[:3, 3]
         bodies_E[6 * m:6 * m + 6] = E[0] @ Tl[:3, :3].T + Tl[:3, 3]
     bend_limit = np.repeat([g.bend_limit for g in geoms], 6)
+    torso_cl = None
+    if torso is not None:
+        torso_cl = np.concatenate([leg_torso_clearance(g, T[None], T_lower_ring[m], torso)[0]
+                                   for m, (g, T) in enumerate(zip(geoms, T_mod))])
 
     legs = []
     for k in range(12):
@@ -476,8 +525,14 @@ def pose_view(design: BraceDesign, pose: BracePose | None = None) -> PoseView:
             if clearance[m, p] < 0:
                 viol.append(f"leg-leg: {MODULE_NAMES[m]} legs {i}-{j} bodies overlap by "
                             f"{-clearance[m, p] * 1e3:.1f} mm")
+    if torso_cl is not None:
+        for k in range(12):
+            if torso_cl[k] < TORSO_MARGIN:
+                viol.append(f"leg-scan: {_leg_label(k)} body {torso_cl[k] * 1e3:+.1f} mm from the scanned "
+                            f"surface (< {TORSO_MARGIN * 1e3:.0f} mm; arms in the scan count)")
     return PoseView(pose, ring_T, ring_delta, _ro(L), _ro(margin), states, _ro(bend),
-                    _ro(bend_limit), _ro(clearance), tuple(legs), tuple(joints), markers, tuple(viol))
+                    _ro(bend_limit), _ro(clearance), tuple(legs), tuple(joints), markers, tuple(viol),
+                    None if torso_cl is None else _ro(torso_cl))
 
 
 # ---------------------------------------------------------------------------------- sliders
@@ -536,10 +591,12 @@ class Scene:
     home: PoseView
     parts: dict = field(default_factory=dict)
     notes: tuple[str, ...] = ()
+    torso: TorsoDistance | None = None
 
     def update(self, pose: BracePose) -> PoseView:
-        """The pose-dependent primitives for ``pose`` (see :func:`pose_view`)."""
-        return pose_view(self.design, pose)
+        """The pose-dependent primitives for ``pose`` (see :func:`pose_view`), with the torso
+        check when the scan is a mesh."""
+        return pose_view(self.design, pose, self.torso)
 
 
 def build_scene(design: BraceDesign, *, scan: ScanGeometry | None = None,
@@ -550,12 +607,15 @@ def build_scene(design: BraceDesign, *, scan: ScanGeometry | None = None,
     meshes: list = []
     parts: dict[str, int] = {}
     notes: list[str] = []
+    torso = None
     if scan is not None:
         if scan.faces is not None:
+            torso = TorsoDistance(scan, np.array([r.p_PR for r in design.rings]))
             meshes.append(MeshPrim("/scan", scan.vertices, scan.faces, SCAN_COLOUR, "scan",
                                    "patient", scan_opacity))
         else:
             meshes.append(PointsPrim("/scan", scan.vertices, SCAN_COLOUR))
+            notes.append("point-cloud scan: no leg-torso check (needs a surface)")
         parts["scan"] = 1
     else:
         notes.append("no scan shown")
@@ -583,6 +643,6 @@ def build_scene(design: BraceDesign, *, scan: ScanGeometry | None = None,
         notes.append(f"{len(design.mounts)} mounts not drawn (no kit); joint centres shown as spheres")
     # a ring frame node sits at T_PR under its ring's motion node: in the world it is ring_T
     frames = tuple(FramePrim(f"/brace/{r.level}/frame", r.T_PR, r.level) for r in design.rings)
-    home = pose_view(design)
+    home = pose_view(design, None, torso)
     parts["leg"] = 12
-    return Scene(design, tuple(meshes), frames, home, parts, tuple(notes))
+    return Scene(design, tuple(meshes), frames, home, parts, tuple(notes), torso)

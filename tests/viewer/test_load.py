@@ -165,3 +165,31 @@ def test_real_kit_mounts_hold_the_joint_centres(tmp_path):
             assert rho.min() > 0.999                      # nothing inside the inner ellipse
     sc = build_scene(design, kit=kit)
     assert sc.parts["mount"] == len(design.mounts) and sc.parts["ring"] == sum(k.kind == "ring" for k in kit)
+
+
+def test_torso_distance_against_the_exact_surface_distance(fitted):
+    """Nearest-vertex signed distance vs trimesh's exact closest point (unsigned) and vs
+    containment in the scan's own section at the mid-ring height (sign)."""
+    import trimesh
+    from shapely.geometry import Point
+
+    from brace_design.viewer.scene import TorsoDistance
+
+    design, path, _, _ = fitted
+    scan, _ = load_scan(path, design.rings.source)
+    td = TorsoDistance(scan, np.array([r.p_PR for r in design.rings]))
+    m = trimesh.Trimesh(scan.vertices, scan.faces, process=False)
+    ring = design.rings.mid
+    sec = m.section(plane_origin=ring.p_PR, plane_normal=[0, 0, 1])
+    planar, to_3d = sec.to_2D(to_2D=np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, -ring.p_PR[2]],
+                                              [0, 0, 0, 1.0]]))
+    trunk = next(p for p in planar.polygons_full if p.contains(Point(ring.p_PR[0], ring.p_PR[1])))
+    for off in (+0.012, -0.012):
+        xy = np.asarray(trunk.buffer(off).exterior.coords)[::5]
+        P = np.column_stack([xy, np.full(len(xy), ring.p_PR[2])])
+        sd = td(P)
+        exact = trimesh.proximity.closest_point(m, P)[1]
+        assert np.all(np.sign(sd) == np.sign(off))
+        err = np.abs(sd) - exact
+        assert err.min() >= -1e-9 and err.max() <= td.spacing      # never closer than the surface
+        assert np.abs(sd).max() <= abs(off) + td.spacing

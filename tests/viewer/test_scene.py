@@ -241,3 +241,38 @@ def test_slider_ranges_and_jump_targets(design):
         margins[k] = np.minimum(L - g.actuator.L_min, g.actuator.L_max - L).min()
     assert np.sum(((t["worst sampled (stroke)"] - task.centre) / task.semi_axes) ** 2) <= 1 + 1e-9
     assert margins["worst sampled (stroke)"] <= min(margins[k] for k in extremes) + 1e-12
+
+
+@pytest.mark.parametrize("flip", [False, True])
+def test_torso_distance_on_an_analytic_cylinder(design, flip):
+    """A cylinder 'torso' (radius 0.16 m, finely meshed, either winding): the signed distance
+    equals rho - R within the vertex spacing, and legs passing through it are reported."""
+    import trimesh
+
+    from brace_design.viewer.scene import ScanGeometry, TorsoDistance
+
+    R = 0.16
+    m = trimesh.creation.cylinder(radius=R, height=0.5, sections=400)
+    m = m.subdivide_to_size(0.004)
+    m.apply_translation([0, 0, 0.1])
+    F = m.faces[:, ::-1] if flip else m.faces
+    scan = ScanGeometry(m.vertices, F)
+    td = TorsoDistance(scan, np.array([r.p_PR for r in design.rings]))
+    rng = np.random.default_rng(2)
+    ang = rng.uniform(0, 2 * np.pi, 200)
+    rho = rng.uniform(0.10, 0.22, 200)
+    P = np.column_stack([rho * np.cos(ang), rho * np.sin(ang), rng.uniform(-0.05, 0.25, 200)])
+    want = rho - R
+    got = td(P)
+    assert np.all(np.abs(got - want) <= td.spacing)
+    # legs of the baseline design sit ~20 mm outside the rings (a up to 0.15 m): a 0.16 m torso
+    # swallows some of them; the view lists exactly the legs whose clearance is below 5 mm
+    from brace_design.kinematics import leg_torso_clearance
+    view = pose_view(design, None, td)
+    T = [design.lower.T_home, design.upper.T_home]
+    Tl = [design.rings.pelvic.T_PR, design.rings.mid.T_PR]
+    want_cl = np.concatenate([leg_torso_clearance(g, T[i][None], Tl[i], td)[0]
+                              for i, g in enumerate((design.lower, design.upper))])
+    np.testing.assert_allclose(view.torso, want_cl)
+    bad = {k for k in range(12) if want_cl[k] < 0.005}
+    assert bad and sum("leg-scan" in v for v in view.violations) == len(bad)
