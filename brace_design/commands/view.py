@@ -108,6 +108,8 @@ def register(app: typer.Typer) -> None:
                                  "interface; default local only - use ssh -L from another machine)"),
         check: bool = typer.Option(False, "--check", help="build the scene, print a summary and "
                                    "exit without serving"),
+        png: Path = typer.Option(None, "--png", help="also write a static picture of the scene at "
+                                 "home (matplotlib) to this file"),
     ) -> None:
         """Interactive 3D viewer in the browser: scan, rings, mounts, legs coloured by stroke
         margin; sliders (mm, deg) move each module; SimLog playback. Ctrl-C stops it."""
@@ -118,6 +120,12 @@ def register(app: typer.Typer) -> None:
         b = build_view(path, scan=scan, kit=kit, simlog=simlog)
         for line in summary_lines(b):
             typer.echo(line)
+        if png is not None:
+            from ..io import atomic_write_bytes
+            from ..viewer.snapshot import render_png
+
+            atomic_write_bytes(png, render_png(b.scene))
+            typer.echo(f"wrote {png}")
         if check:
             return
         from ..viewer.app import serve_forever, start_server

@@ -32,6 +32,10 @@ def test_check_prints_the_home_lengths_and_exits_0(design, design_file, capsys):
     got = np.array([float(x) for x in re.findall(r"\d+\.\d", line)])
     np.testing.assert_allclose(got, BraceKinematics.from_design(design).home_lengths() * 1e3, atol=0.051)
     assert "violated at home: 0" in out
+    # --png: a static picture of the same scene
+    png = design_file.parent / "pics" / "view.png"
+    assert cli.main(["view", str(design_file), "--check", "--png", str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
 
 
 def test_check_on_a_run_folder_with_scan(fitted, tmp_path, capsys):
