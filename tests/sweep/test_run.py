@@ -121,3 +121,36 @@ def test_to_numpy(local_run):
     assert arr["lower.scale"].dtype == float and arr["lower.scale"].shape == (4,)
     assert int(math.fsum(~(arr["lower.scale"] == arr["lower.scale"]))) == 2  # NaN for failed
     assert list(arr["case_index"]) == [0, 1, 2, 3]
+
+
+def test_dask_by_scheduler_address_and_by_client(tmp_path, H):
+    """The address / Client paths (a cluster the user started); failing cases keep it cheap."""
+    from distributed import Client, LocalCluster
+
+    from brace_design.sweep import run_sweep
+    spec = H.write_spec(tmp_path / "s", H.SPEC.replace('"L16-50-150", ', ""))
+    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                      dashboard_address=None) as cluster:
+        s = run_sweep(spec, tmp_path / "a", executor="dask", address=cluster.scheduler_address)
+        assert s.n_run == 2 and s.n_failed == 2
+        with Client(cluster) as client:
+            s2 = run_sweep(spec, tmp_path / "b", executor="dask", address=client)
+            assert s2.n_failed == 2
+            assert client.status == "running"  # a client we were given is not closed
+    assert H.stable_rows(load_results(tmp_path / "a")) == H.stable_rows(load_results(tmp_path / "b"))
+
+
+def test_lost_worker_rows_join_the_dataset(local_run, tiny_spec, tmp_path):
+    """error_result (a Dask worker died on a case) writes a row with the same schema."""
+    from brace_design.sweep.results import write_batch
+    from brace_design.sweep.worker import error_result
+    c = tiny_spec.cases()[0]
+    res = error_result(c, RuntimeError("KilledWorker: worker died 3 times"))
+    write_batch(tmp_path, [res["row"]], "r", 0)
+    import shutil
+    for p in part_files(local_run[0]):
+        shutil.copy(p, tmp_path / "results" / p.name)
+    t = load_results(tmp_path, latest=False)
+    assert t.num_rows == 5
+    r = next(x for x in t.to_pylist() if x["status"] == "error")
+    assert "worker running this case died" in r["error"] and r["lower.scale"] is None
