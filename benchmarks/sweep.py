@@ -43,8 +43,8 @@ seeds = [0]
 batch_size = 2
 """
 
-VOLATILE = {"time_scan_s", "time_fit_s", "time_optimise_s", "time_total_s", "worker",
-            "finished_utc", "run_id", "batch"}
+VOLATILE = {"rings_cached", "time_scan_s", "time_fit_s", "time_optimise_s", "time_total_s",
+            "worker", "finished_utc", "run_id", "batch"}
 
 
 def main() -> None:

@@ -21,8 +21,9 @@ _STR = {"case_id", "patient", "patient_kind", "patient_file", "patient_file_sha2
         "actuator", "actuator_upper", "objective", "status", "error", "error_type", "worker",
         "finished_utc", "brace_design_version", "run_id"}
 _INT = {"case_index", "seed", "batch"}
-_BOOL = {"adult", "shared_mid", "symmetric", "polish", "baseline", "suggest_actuators"}
-_TAIL = ("time_scan_s", "time_fit_s", "time_optimise_s", "time_total_s", "worker",
+_BOOL = {"adult", "shared_mid", "symmetric", "polish", "baseline", "suggest_actuators",
+         "rings_cached"}
+_TAIL = ("rings_cached", "time_scan_s", "time_fit_s", "time_optimise_s", "time_total_s", "worker",
          "finished_utc", "brace_design_version", "run_id", "batch")
 
 

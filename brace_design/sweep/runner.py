@@ -166,6 +166,12 @@ def _iter_dask(todo, save: bool, workers: int | None, address=None, cluster_kwar
     client, owned = _dask_client(address, workers, cluster_kwargs)
     try:
         nthreads = sum(client.nthreads().values()) or (workers or 1)
+        here = package_version()
+        theirs = set(client.run(package_version).values()) if client.nthreads() else set()
+        if theirs - {here}:
+            raise BraceDesignError(f"the Dask workers run brace-design {', '.join(sorted(theirs))} "
+                                   f"but this process runs {here}; install the same version on "
+                                   "the workers (rows would not be comparable)")
         if info is not None:
             info.update(scheduler=client.scheduler.address if client.scheduler else None,
                         dask_worker_threads=nthreads)
@@ -286,7 +292,7 @@ def run_sweep(spec: SweepSpec | str | Path, out_dir: str | Path, executor: str =
                "workers": n_workers if executor != "serial" else 1, "spec_sha256": spec.sha256,
                "cases_in_spec": len(cases), "cases_to_run": len(todo), "resume": resume,
                "retry_failed": retry_failed, "save_designs": save, "machine": machine_info(),
-               "versions": versions(), "dask": info}
+               "versions": versions(), "dask": info, "spec": spec.to_dict()}
     manifest.update({"kind": "brace-design sweep", "name": spec.name, "spec": spec.to_dict(),
                      "spec_sha256": spec.sha256, "seed": spec.seed, "sampling": spec.sampling,
                      "n_cases": len(cases), "units": "SI in the results (column names carry "

@@ -37,10 +37,37 @@ def _one_line(e: BaseException) -> str:
     return msg if len(msg) <= 2000 else msg[:1997] + "..."
 
 
+#: per-process cache of fitted rings: {key: RingSet}; cases that differ only in actuator, task,
+#: layout or seed share one patient's rings (the fit is deterministic, RingSet is immutable)
+_RINGS_CACHE: dict = {}
+_RINGS_CACHE_SIZE = 8
+
+
+def _rings_key(case) -> str:
+    import json
+    run = {k: v for k, v in case.run.items() if k != "actuators"}
+    return json.dumps([run, case.inputs.get("patient_file_sha256"),
+                       repr(case.inputs.get("clearance_m"))], sort_keys=True, default=str)
+
+
 def fit_case_rings(case, timings: dict):
-    """RingSet for a case: a synthetic torso written to a temporary PLY (mm) and fitted with
-    ``fitting.fit_scan_file`` (axes given: the generator writes z up, y anterior), a scan file
-    fitted the same way, or a rings.json read as is."""
+    """RingSet for a case (cached per process, see ``_RINGS_CACHE``): a synthetic torso written to
+    a temporary PLY (mm) and fitted with ``fitting.fit_scan_file`` (axes given: the generator
+    writes z up, y anterior), a scan file fitted the same way, or a rings.json read as is.
+    ``timings`` receives time_scan_s, time_fit_s (s; ~0 when cached) and rings_cached."""
+    key = _rings_key(case)
+    if key in _RINGS_CACHE:
+        timings.update(time_scan_s=0.0, time_fit_s=0.0, rings_cached=True)
+        return _RINGS_CACHE[key]
+    rings = _fit_case_rings(case, timings)
+    timings["rings_cached"] = False
+    if len(_RINGS_CACHE) >= _RINGS_CACHE_SIZE:
+        _RINGS_CACHE.pop(next(iter(_RINGS_CACHE)))
+    _RINGS_CACHE[key] = rings
+    return rings
+
+
+def _fit_case_rings(case, timings: dict):
     from ..fitting import FitOptions, fit_scan_file
     from ..io import read_model
     from ..model import RingSet
@@ -130,6 +157,7 @@ def run_case(case, save_design: bool = False) -> dict:
             row[f"rings.{lvl}.a_m"] = float(r.a)
             row[f"rings.{lvl}.b_m"] = float(r.b)
     row.update(metrics)
+    row["rings_cached"] = bool(timings.get("rings_cached", False))
     for k in ("time_scan_s", "time_fit_s", "time_optimise_s"):
         row[k] = float(timings.get(k, math.nan))
     row["time_total_s"] = time.perf_counter() - t0

@@ -36,8 +36,8 @@ batch_size = 3
 """
 
 #: columns that legitimately differ between runs of the same case
-VOLATILE = {"time_scan_s", "time_fit_s", "time_optimise_s", "time_total_s", "worker",
-            "finished_utc", "run_id", "batch"}
+VOLATILE = {"rings_cached", "time_scan_s", "time_fit_s", "time_optimise_s", "time_total_s",
+            "worker", "finished_utc", "run_id", "batch"}
 
 
 def write_spec(folder: Path, text: str = SPEC, actuators: str = ACTUATORS) -> Path:

@@ -154,3 +154,22 @@ def test_lost_worker_rows_join_the_dataset(local_run, tiny_spec, tmp_path):
     assert t.num_rows == 5
     r = next(x for x in t.to_pylist() if x["status"] == "error")
     assert "worker running this case died" in r["error"] and r["lower.scale"] is None
+
+
+def test_fit_failure_is_a_row_and_fitted_rings_are_reused(tmp_path, H):
+    """A clearance the arms leave no room for fails in the fit (FitError row, no rings); cases
+    sharing a patient reuse its fitted rings in a process (rings_cached) with equal geometry."""
+    from brace_design.sweep import run_sweep
+    spec = H.write_spec(tmp_path / "s", H.SPEC.replace('"L16-50-150", ', "")
+                        .replace("task_scale = [0.3]", "task_scale = [0.3]\nclearance_mm = [5, 60]"))
+    run_sweep(spec, tmp_path / "o", executor="serial")
+    rows = load_results(tmp_path / "o").to_pylist()
+    assert len(rows) == 4
+    fit = [r for r in rows if r["clearance_m"] == 0.06]
+    assert {r["error_type"] for r in fit} == {"FitError"}
+    assert all("cannot clear the trunk" in r["error"] and r["rings.mid.z_m"] is None for r in fit)
+    five = sorted((r for r in rows if r["clearance_m"] == 0.005), key=lambda r: r["seed"])
+    assert [r["error_type"] for r in five] == ["DesignError"] * 2
+    assert [r["rings_cached"] for r in five] == [False, True]
+    geo = [{k: v for k, v in r.items() if k.startswith("rings.")} for r in five]
+    assert geo[0] == geo[1] and len(geo[0]) == 9
