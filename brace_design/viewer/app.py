@@ -295,7 +295,12 @@ def start_server(scene: Scene, *, host: str = "127.0.0.1", port: int = 8080, sim
     """Start a ``viser.ViserServer`` (port 0 = any free port; viser moves to the next free port if
     ``port`` is taken - the bound one is ``server.get_port()``) and build the app on it.
     Returns (server, app); the caller stops it with ``server.stop()``."""
-    import viser
+    try:
+        import viser
+    except ImportError:
+        from ..errors import BraceDesignError
+        raise BraceDesignError("the viewer needs viser, which is not installed; install it with "
+                               "pip install 'brace-design[viewer]' (or use --check / --png)") from None
 
     server = viser.ViserServer(host=host, port=port, verbose=verbose)
     try:
