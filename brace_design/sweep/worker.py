@@ -13,6 +13,7 @@ import math
 import os
 import socket
 import tempfile
+import threading
 import time
 from datetime import datetime, timezone
 from pathlib import Path
@@ -41,6 +42,7 @@ def _one_line(e: BaseException) -> str:
 #: layout or seed share one patient's rings (the fit is deterministic, RingSet is immutable)
 _RINGS_CACHE: dict = {}
 _RINGS_CACHE_SIZE = 8
+_RINGS_LOCK = threading.Lock()
 
 
 def _rings_key(case) -> str:
@@ -56,14 +58,17 @@ def fit_case_rings(case, timings: dict):
     writes z up, y anterior), a scan file fitted the same way, or a rings.json read as is.
     ``timings`` receives time_scan_s, time_fit_s (s; ~0 when cached) and rings_cached."""
     key = _rings_key(case)
-    if key in _RINGS_CACHE:
+    with _RINGS_LOCK:  # Dask workers may run several cases in threads of one process
+        hit = _RINGS_CACHE.get(key)
+    if hit is not None:
         timings.update(time_scan_s=0.0, time_fit_s=0.0, rings_cached=True)
-        return _RINGS_CACHE[key]
+        return hit
     rings = _fit_case_rings(case, timings)
     timings["rings_cached"] = False
-    if len(_RINGS_CACHE) >= _RINGS_CACHE_SIZE:
-        _RINGS_CACHE.pop(next(iter(_RINGS_CACHE)))
-    _RINGS_CACHE[key] = rings
+    with _RINGS_LOCK:
+        while len(_RINGS_CACHE) >= _RINGS_CACHE_SIZE:
+            _RINGS_CACHE.pop(next(iter(_RINGS_CACHE)))
+        _RINGS_CACHE[key] = rings
     return rings
 
 
