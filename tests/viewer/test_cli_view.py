@@ -107,3 +107,29 @@ def test_serves_until_interrupted(design_file):
         if p.poll() is None:
             p.kill()
             p.wait()
+
+
+def _save_log(design, path, L_offset=0.0):
+    """A SimLog of the lower module heaving 0-4 mm (ring poses by the chain, lengths by IK)."""
+    from brace_design.sim import SimLog
+    from brace_design.viewer.scene import BracePose
+
+    t = np.linspace(0.0, 1.0, 11)
+    poses = [BracePose.from_displacements(design, [0, 0, 0.004 * s, 0, 0, 0]) for s in t]
+    rp = np.stack([np.stack([design.rings.pelvic.T_PR, p.T_P_mid, p.T_P_upper]) for p in poses])
+    L = BraceKinematics.from_design(design).leg_lengths(rp[:, 1], rp[:, 2]) + L_offset
+    z = np.zeros((len(t), 12))
+    log = SimLog(t=t, L_cmd=L, Ldot_cmd=z, L_meas=L, L_true=L, velocity=z, voltage=z, current=z,
+                 F_meas=z, F_true=z, F_motor=z, ring_poses=rp, violation=np.zeros(len(t)))
+    log.save(path)
+    return path.with_suffix(".npz")
+
+
+def test_check_with_a_simlog_and_a_mismatched_one(design, design_file, capsys):
+    good = _save_log(design, design_file.parent / "good")
+    assert cli.main(["view", str(design_file), "--simlog", str(good), "--check"]) == 0
+    out = capsys.readouterr().out
+    assert "11 samples, 1.00 s" in out and "does not match" not in out
+    bad = _save_log(design, design_file.parent / "bad", L_offset=0.01)
+    assert cli.main(["view", str(design_file), "--simlog", str(bad), "--check"]) == 0
+    assert "does not match this design (leg lengths differ by 10.0 mm" in capsys.readouterr().out
