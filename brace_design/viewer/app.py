@@ -83,7 +83,9 @@ class ViewerApp:
     scene: from :func:`build_scene`. simlog: optional :class:`brace_design.sim.SimLog` to play back.
     Attributes for tests and scripts: ``ring_nodes`` (level -> FrameHandle), ``frame_nodes``,
     ``leg_nodes`` (name -> CylinderHandle), ``joint_nodes``, ``mesh_nodes``, ``sliders``
-    (module -> 6 slider handles, mm / deg), ``view`` (the current PoseView).
+    (module -> 6 slider handles, mm / deg), ``jump_dropdowns``/``jump_buttons`` (module -> handle),
+    ``time_slider``/``play``/``speed`` (None without a SimLog), ``readout``, ``view`` (the
+    current PoseView).
     """
 
     def __init__(self, server, scene: Scene, *, simlog=None, notes: tuple[str, ...] = ()):
@@ -101,6 +103,8 @@ class ViewerApp:
         self.leg_nodes: dict = {}
         self.joint_nodes: dict = {}
         self.sliders: dict = {}
+        self.jump_dropdowns: dict = {}
+        self.jump_buttons: dict = {}
         self.view: PoseView = scene.home
         self.source = "sliders"
         self._build_scene()
@@ -122,7 +126,8 @@ class ViewerApp:
                     side="double" if p.kind == "scan" else "front", cast_shadow=p.kind != "scan")
             elif isinstance(p, PointsPrim):
                 self.mesh_nodes[p.name] = sc.add_point_cloud(
-                    p.name, p.points.astype(np.float32), colors=p.color, point_size=p.point_size)
+                    p.name, p.points.astype(np.float32), colors=p.color, point_size=p.point_size,
+                    precision="float32")
         for f in self.scene.frames:
             self.frame_nodes[f.attached_to] = sc.add_frame(
                 f.name, axes_length=f.axes_length, axes_radius=0.002,
@@ -169,8 +174,8 @@ class ViewerApp:
                 def _go(_evt, name=name, dd=dd, targets=targets):
                     self.jump(name, targets[dd.value])
                 btn.on_click(_go)
-            self.__dict__.setdefault("jump_dropdowns", {})[name] = dd
-            self.__dict__.setdefault("jump_buttons", {})[name] = btn
+            self.jump_dropdowns[name] = dd
+            self.jump_buttons[name] = btn
         self.home_button = gui.add_button("both modules home")
         self.home_button.on_click(lambda _e: self.set_displacements(np.zeros(6), np.zeros(6)))
         self.time_slider = self.play = self.speed = None

@@ -538,20 +538,29 @@ def pose_view(design: BraceDesign, pose: BracePose | None = None,
 # ---------------------------------------------------------------------------------- sliders
 def slider_ranges(design: BraceDesign, module: str, factor: float = 1.5) -> np.ndarray:
     """(6, 2) slider bounds [lo, hi] of a module's displacement (m, rad): the task space's
-    centre +- ``factor`` x its (scaled) semi-axes, widened to include home (0). A DOF with a zero
-    semi-axis gets +-1 mm / +-1 deg so the slider still exists."""
+    centre +- ``factor`` x its (scaled) semi-axes (for ``kind="poses"``: the listed poses' span
+    about the centre x ``factor``), widened to include home (0). A DOF with a zero semi-axis gets
+    +-1 mm / +-1 deg so the slider still exists."""
     task = design.task(module)
-    s = np.asarray(task.semi_axes) * task.scale * factor
-    s = np.where(s > 0, s, np.array([1e-3] * 3 + [np.deg2rad(1.0)] * 3))
-    c = np.asarray(task.centre)
-    return np.stack([np.minimum(c - s, 0.0), np.maximum(c + s, 0.0)], axis=1)
+    floor = np.array([1e-3] * 3 + [np.deg2rad(1.0)] * 3)
+    c = np.asarray(task.centre, float)
+    if task.kind == "poses":              # the listed poses' span about the centre, x factor
+        q = c + (np.asarray(task.poses) - c) * task.scale
+        lo, hi = c + factor * (q.min(0) - c), c + factor * (q.max(0) - c)
+        lo, hi = np.minimum(lo, c - floor), np.maximum(hi, c + floor)
+    else:
+        s = np.asarray(task.semi_axes) * task.scale * factor
+        s = np.where(s > 0, s, floor)
+        lo, hi = c - s, c + s
+    return np.stack([np.minimum(lo, 0.0), np.maximum(hi, 0.0)], axis=1)
 
 
 def jump_targets(design: BraceDesign, module: str) -> dict[str, np.ndarray]:
     """Named displacements (6,) (m, rad) of a module for the "jump to" buttons: home, the task
     centre, the twelve axis extremes of the task space (centre +- semi-axis along one DOF, on the
-    boundary of an ellipsoid or box) and the worst sampled pose (smallest stroke margin over
-    ``sample_task_space``; a sample, not the verified optimum)."""
+    boundary of an ellipsoid or box; for a pose list, the listed poses reaching furthest along each
+    DOF) and the worst sampled pose (smallest stroke margin over ``sample_task_space``; a sample,
+    not the verified optimum)."""
     from ..kinematics import leg_lengths
     from ..kinematics.taskspace import sample_task_space
 
@@ -560,8 +569,14 @@ def jump_targets(design: BraceDesign, module: str) -> dict[str, np.ndarray]:
     s = np.asarray(task.semi_axes) * task.scale
     out = {"home": np.zeros(6), "task centre": c.copy()}
     names = ("x", "y", "z", "rx", "ry", "rz")
+    if task.kind == "poses":              # listed poses: the ones reaching furthest along each DOF
+        q = c + (np.asarray(task.poses) - c) * task.scale
+        for i, nm in enumerate(names):
+            if np.ptp(q[:, i]) > 0:
+                for sign, k in ((+1, int(np.argmax(q[:, i]))), (-1, int(np.argmin(q[:, i])))):
+                    out[f"{'max' if sign > 0 else 'min'} {nm} (listed pose {k})"] = q[k]
     for i, nm in enumerate(names):
-        if s[i] > 0:
+        if task.kind != "poses" and s[i] > 0:
             for sign in (+1, -1):
                 q = c.copy()
                 q[i] += sign * s[i]

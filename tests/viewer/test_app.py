@@ -123,3 +123,27 @@ def test_server_builds_the_scene_follows_the_sliders_and_stops_cleanly(design):
             break
         time.sleep(0.1)
     assert not left, f"threads left running after stop(): {[t.name for t in left]}"
+
+
+def test_point_cloud_scan_and_kit_meshes_become_nodes(design):
+    from brace_design.viewer.app import start_server
+    from brace_design.viewer.scene import KitMesh, ScanGeometry
+
+    import trimesh
+    box = trimesh.creation.box(extents=(0.02, 0.02, 0.02))
+    m = next(mt for mt in design.mounts if mt.ring == "mid")
+    kit = (KitMesh(m.name, "mount", m.ring, box.vertices + design.rings[m.ring].p_PR, box.faces),)
+    scene = build_scene(design, scan=ScanGeometry(np.random.default_rng(0).normal(size=(300, 3)) * 0.1, None),
+                        kit=kit)
+    server, app = start_server(scene, port=0)
+    try:
+        assert "/scan" in app.mesh_nodes and f"/brace/{m.ring}/{m.name}" in app.mesh_nodes
+        assert app.time_slider is None and app.play is None
+        app.tick(0.1)                                   # no SimLog: playback is a no-op
+        # the mid-ring mount follows its ring: 10 mm sway of the lower module moves it by 10 mm
+        app.sliders["lower"][0].value = 10.0
+        moved = np.asarray(app.ring_nodes["mid"].position)
+        np.testing.assert_allclose(moved, design.rings.pelvic.R_PR @ [0.010, 0, 0], atol=1e-9)
+        np.testing.assert_allclose(app.ring_nodes["pelvic"].position, 0, atol=1e-12)
+    finally:
+        server.stop()

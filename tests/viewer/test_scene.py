@@ -276,3 +276,27 @@ def test_torso_distance_on_an_analytic_cylinder(design, flip):
     np.testing.assert_allclose(view.torso, want_cl)
     bad = {k for k in range(12) if want_cl[k] < 0.005}
     assert bad and sum("leg-scan" in v for v in view.violations) == len(bad)
+
+
+def test_pose_list_task_spaces_get_sliders_and_targets(design):
+    from brace_design.model import TaskSpace
+
+    poses = np.array([[0.02, 0, 0, 0, 0, 0], [-0.01, 0.005, 0, 0, np.deg2rad(4), 0], [0, 0, 0.003, 0, 0, 0]])
+    d = dataclasses.replace(design, task_upper=TaskSpace(kind="poses", poses=poses))
+    r = slider_ranges(d, "upper")
+    np.testing.assert_allclose(r[0], [-0.015, 0.03])          # 1.5 x the listed span in x
+    assert r[3, 0] == pytest.approx(-np.deg2rad(1.0)) and r[4, 1] == pytest.approx(1.5 * np.deg2rad(4))
+    t = jump_targets(d, "upper")
+    np.testing.assert_allclose(t["max x (listed pose 0)"], poses[0])
+    np.testing.assert_allclose(t["min x (listed pose 1)"], poses[1])
+    assert any(np.allclose(t["worst sampled (stroke)"], p) for p in poses)
+
+
+def test_point_cloud_scans_are_drawn_as_points(design):
+    from brace_design.viewer.scene import PointsPrim, ScanGeometry
+
+    pts = np.random.default_rng(0).normal(size=(500, 3)) * 0.1
+    sc = build_scene(design, scan=ScanGeometry(pts, None))
+    (p,) = [m for m in sc.meshes if m.kind == "scan"]
+    assert isinstance(p, PointsPrim) and np.array_equal(p.points, pts)
+    assert sc.torso is None and any("point-cloud" in n for n in sc.notes)
