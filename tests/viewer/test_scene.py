@@ -251,12 +251,17 @@ def test_torso_distance_on_an_analytic_cylinder(design, flip):
 
     from brace_design.viewer.scene import ScanGeometry, TorsoDistance
 
-    R = 0.16
-    m = trimesh.creation.cylinder(radius=R, height=0.5, sections=400)
-    m = m.subdivide_to_size(0.004)
-    m.apply_translation([0, 0, 0.1])
-    F = m.faces[:, ::-1] if flip else m.faces
-    scan = ScanGeometry(m.vertices, F)
+    R, n, dz = 0.16, 300, 0.004
+    th = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    z = np.arange(-0.15, 0.35 + 1e-9, dz)
+    V = np.column_stack([np.tile(R * np.cos(th), len(z)), np.tile(R * np.sin(th), len(z)),
+                         np.repeat(z, n)])                                 # open tube, z rows
+    i, k = np.meshgrid(np.arange(n), np.arange(len(z) - 1))
+    a, b = (k * n + i).ravel(), (k * n + (i + 1) % n).ravel()
+    F = np.concatenate([np.stack([a, b, a + n], 1), np.stack([b, b + n, a + n], 1)])
+    assert trimesh.Trimesh(V, F).is_winding_consistent
+    F = F[:, ::-1] if flip else F
+    scan = ScanGeometry(V, F)
     td = TorsoDistance(scan, np.array([r.p_PR for r in design.rings]))
     rng = np.random.default_rng(2)
     ang = rng.uniform(0, 2 * np.pi, 200)
