@@ -43,7 +43,8 @@ seeds = [0]
 batch_size = 2
 """
 
-VOLATILE = {"rings_cached", "time_scan_s", "time_fit_s", "time_optimise_s", "time_total_s",
+VOLATILE = {"rings_cached", "time_scan_s", "time_fit_s", "time_torso_s", "time_optimise_s",
+            "time_total_s",
             "worker", "finished_utc", "run_id", "batch"}
 
 

@@ -18,12 +18,12 @@ from pathlib import Path
 
 RESULTS = "results"
 _STR = {"case_id", "patient", "patient_kind", "patient_file", "patient_file_sha256", "sex",
-        "actuator", "actuator_upper", "objective", "status", "error", "error_type", "worker",
+        "actuator", "actuator_upper", "torso_model", "objective", "status", "error", "error_type", "worker",
         "finished_utc", "brace_design_version", "run_id"}
 _INT = {"case_index", "seed", "batch"}
 _BOOL = {"adult", "shared_mid", "symmetric", "polish", "baseline", "suggest_actuators",
          "rings_cached"}
-_TAIL = ("rings_cached", "time_scan_s", "time_fit_s", "time_optimise_s", "time_total_s", "worker",
+_TAIL = ("rings_cached", "time_scan_s", "time_fit_s", "time_torso_s", "time_optimise_s", "time_total_s", "worker",
          "finished_utc", "brace_design_version", "run_id", "batch")
 
 

@@ -116,6 +116,7 @@ _DESIGN = (
     _F("symmetric", "symmetric", "bool", axis=True),
     _F("hole_pitch_mm", "hole_pitch_m", "float", axis=True, factor=1000.0, lo=0, hi=200, unit="mm"),
     _F("clearance_mm", "clearance_m", "float", axis=True, factor=1000.0, lo=0, hi=100, unit="mm"),
+    _F("torso_model", "torso_model", "str", axis=True, choices=("rings", "scan")),
     _F("actuators_file", "actuators_file", "path", optional=True),
 )
 _OPT = (
@@ -187,7 +188,9 @@ class DesignSpace:
     ``actuators_file`` (``actuators.load_actuators`` format, SI); ``"same"`` = the lower module's.
     task_scale: factor on the default task ellipsoid (both modules). shared_mid: 18 mounts (True)
     or 24. hole_pitch_m: 0 = continuous angles, else holes at this pitch (m). clearance_m: ring
-    padding clearance for fitted patients (m; rings.json inputs keep theirs)."""
+    padding clearance for fitted patients (m; rings.json inputs keep theirs). torso_model:
+    leg-torso clearance against the rings' ellipse surrogate (``"rings"``) or the scan's trunk
+    signed-distance field (``"scan"``, ``scans.distance``; ~2 s more per patient)."""
 
     actuator: Axis = ("L16-50-150",)
     actuator_upper: Axis = (SAME,)
@@ -196,6 +199,7 @@ class DesignSpace:
     symmetric: Axis = (True,)
     hole_pitch_m: Axis = (0.0,)
     clearance_m: Axis = (0.005,)
+    torso_model: Axis = ("rings",)
     actuators_file: str | None = None
 
 
@@ -760,7 +764,7 @@ def _case_inputs(spec: SweepSpec, p: dict, d: dict, actuators: dict) -> tuple[di
         actuator=act, actuator_upper=act_up,
         task_scale=float(d["design.task_scale"]),
         shared_mid=bool(d["design.shared_mid"]), symmetric=bool(d["design.symmetric"]),
-        hole_pitch_m=float(d["design.hole_pitch_mm"]),
+        hole_pitch_m=float(d["design.hole_pitch_mm"]), torso_model=d["design.torso_model"],
         clearance_m=nan if is_rings else float(d["design.clearance_mm"]),
         budget=float(d["optimiser.budget"]), objective=d["optimiser.objective"],
         polish=spec.optimiser.polish, baseline=spec.optimiser.baseline,

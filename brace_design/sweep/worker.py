@@ -53,9 +53,10 @@ def _rings_key(case) -> str:
 
 
 def fit_case_rings(case, timings: dict):
-    """RingSet for a case (cached per process, see ``_RINGS_CACHE``): a synthetic torso written to
-    a temporary PLY (mm) and fitted with ``fitting.fit_scan_file`` (axes given: the generator
-    writes z up, y anterior), a scan file fitted the same way, or a rings.json read as is.
+    """(RingSet, Scan or None) for a case, cached per process (see ``_RINGS_CACHE``): a synthetic
+    torso written to a temporary PLY (mm) and fitted with ``fitting.fit_scan_file`` (axes given:
+    the generator writes z up, y anterior), a scan file fitted the same way, or a rings.json read
+    as is (no scan). The Scan is the fitted scan in the patient frame (``FitReport.scan``).
     ``timings`` receives time_scan_s, time_fit_s (s; ~0 when cached) and rings_cached."""
     key = _rings_key(case)
     with _RINGS_LOCK:  # Dask workers may run several cases in threads of one process
@@ -63,13 +64,13 @@ def fit_case_rings(case, timings: dict):
     if hit is not None:
         timings.update(time_scan_s=0.0, time_fit_s=0.0, rings_cached=True)
         return hit
-    rings = _fit_case_rings(case, timings)
+    got = _fit_case_rings(case, timings)
     timings["rings_cached"] = False
     with _RINGS_LOCK:
         while len(_RINGS_CACHE) >= _RINGS_CACHE_SIZE:
             _RINGS_CACHE.pop(next(iter(_RINGS_CACHE)))
-        _RINGS_CACHE[key] = rings
-    return rings
+        _RINGS_CACHE[key] = got
+    return got
 
 
 def _fit_case_rings(case, timings: dict):
@@ -89,23 +90,52 @@ def _fit_case_rings(case, timings: dict):
         with tempfile.TemporaryDirectory(prefix="brace_sweep_") as d:
             path = torso.save(Path(d) / f"torso_{case.case_id}.ply", units="mm")
             t = time.perf_counter()
-            rings, _ = fit_scan_file(path, FitOptions(units="mm", up="z", front="y",
-                                                      clearance=ins["clearance_m"]))
+            rings, rep = fit_scan_file(path, FitOptions(units="mm", up="z", front="y",
+                                                        clearance=ins["clearance_m"]))
         timings["time_fit_s"] = time.perf_counter() - t
-        return rings
+        return rings, rep.scan
     timings["time_scan_s"] = 0.0
     if run["file_kind"] == "rings":
-        rings = read_model(run["file"], RingSet)
+        rings, scan = read_model(run["file"], RingSet), None
     else:
         f = run["fit"]
-        rings, _ = fit_scan_file(run["file"], FitOptions(units=f["units"], up=f["up"],
-                                                         front=f["front"],
-                                                         clearance=ins["clearance_m"]))
+        rings, rep = fit_scan_file(run["file"], FitOptions(units=f["units"], up=f["up"],
+                                                           front=f["front"],
+                                                           clearance=ins["clearance_m"]))
+        scan = rep.scan
     timings["time_fit_s"] = time.perf_counter() - t
-    return rings
+    return rings, scan
 
 
-def design_case(case, rings):
+def case_requirements(case, rings, scan, timings: dict):
+    """``anchors.requirements.Requirements`` for a case: the defaults, with the leg-torso
+    clearance checked against the scan's trunk signed-distance field when the case's
+    ``torso_model`` is ``"scan"`` (``anchors.requirements.scan_trunk_distance``; a rings.json
+    patient re-reads the scan recorded in its source, which must exist unchanged), else against
+    the rings' ellipse surrogate (``"rings"``, the optimiser's default)."""
+    from ..anchors.requirements import Requirements
+
+    req = Requirements()
+    t = time.perf_counter()
+    if case.inputs["torso_model"] == "scan":
+        import dataclasses
+
+        from ..anchors.requirements import scan_trunk_distance
+        if scan is None:
+            from ..errors import ScanError
+            from ..scans.distance import scan_in_patient_frame
+            src = rings.source or {}
+            if not src.get("file"):
+                raise ScanError("torso_model 'scan': the rings.json records no scan file; use "
+                                "torso_model = 'rings' or give the scan under patients.files.scans")
+            scan = scan_in_patient_frame(src["file"], src)
+        req = dataclasses.replace(req, surface_distance=scan_trunk_distance(scan, rings,
+                                                                            req.limits))
+    timings["time_torso_s"] = time.perf_counter() - t
+    return req
+
+
+def design_case(case, rings, requirements=None):
     """``optimise_anchors`` with the case's settings (threads=1: parallelism is across cases)."""
     from ..anchors.layout import LayoutOptions
     from ..anchors.optimise import optimise_anchors
@@ -117,7 +147,8 @@ def design_case(case, rings):
     layout = LayoutOptions(shared_mid=ins["shared_mid"], symmetric=ins["symmetric"],
                            hole_pitch=ins["hole_pitch_m"] or None)
     return optimise_anchors(rings, acts["lower"], task=task, actuator_upper=acts["upper"],
-                            layout=layout, objective=ins["objective"], seed=ins["seed"],
+                            layout=layout, requirements=requirements,
+                            objective=ins["objective"], seed=ins["seed"],
                             budget=ins["budget"], threads=1, polish=ins["polish"],
                             suggest_actuators=ins["suggest_actuators"], baseline=ins["baseline"])
 
@@ -138,9 +169,10 @@ def run_case(case, save_design: bool = False) -> dict:
     design_json = None
     rings = None
     try:
-        rings = fit_case_rings(case, timings)
+        rings, scan = fit_case_rings(case, timings)
+        req = case_requirements(case, rings, scan, timings)
         t = time.perf_counter()
-        design = design_case(case, rings)
+        design = design_case(case, rings, req)
         timings["time_optimise_s"] = time.perf_counter() - t
         metrics = {k: float(v) for k, v in design.metrics.items() if k != "optimise_time_s"}
         row.update(status="ok", error=None, error_type=None)
@@ -163,7 +195,7 @@ def run_case(case, save_design: bool = False) -> dict:
             row[f"rings.{lvl}.b_m"] = float(r.b)
     row.update(metrics)
     row["rings_cached"] = bool(timings.get("rings_cached", False))
-    for k in ("time_scan_s", "time_fit_s", "time_optimise_s"):
+    for k in ("time_scan_s", "time_fit_s", "time_torso_s", "time_optimise_s"):
         row[k] = float(timings.get(k, math.nan))
     row["time_total_s"] = time.perf_counter() - t0
     row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
@@ -178,7 +210,7 @@ def error_result(case, exc: BaseException) -> dict:
            "error": f"{type(exc).__name__}: {_one_line(exc)} (the worker running this case died "
                     "or was lost; rerun with --resume --retry-failed)",
            "error_type": type(exc).__name__}
-    for k in ("time_scan_s", "time_fit_s", "time_optimise_s", "time_total_s"):
+    for k in ("time_scan_s", "time_fit_s", "time_torso_s", "time_optimise_s", "time_total_s"):
         row[k] = math.nan
     row.update(worker="", finished_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
                brace_design_version=package_version())

@@ -36,7 +36,8 @@ batch_size = 3
 """
 
 #: columns that legitimately differ between runs of the same case
-VOLATILE = {"rings_cached", "time_scan_s", "time_fit_s", "time_optimise_s", "time_total_s",
+VOLATILE = {"rings_cached", "time_scan_s", "time_fit_s", "time_torso_s", "time_optimise_s",
+            "time_total_s",
             "worker", "finished_utc", "run_id", "batch"}
 
 
@@ -81,7 +82,7 @@ def local_run(tiny_spec, tmp_path_factory):
 def dask_run(tiny_spec, tmp_path_factory):
     out = tmp_path_factory.mktemp("dask") / "out"
     summary = run_sweep(tiny_spec, out, executor="dask", address="local-cluster", workers=2,
-                        cluster_kwargs={"processes": False})
+                        save_designs=True)
     return out, summary
 
 

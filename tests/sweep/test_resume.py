@@ -13,8 +13,11 @@ from brace_design.sweep.results import part_files, write_batch
 def test_resume_runs_only_missing_cases(local_copy, tiny_spec, H):
     full = load_results(local_copy)
     rows = full.to_pylist()
-    keep = [r for r in rows if r["seed"] == 0]          # the kill left seed 0's two rows
-    missing = {r["case_id"] for r in rows if r["seed"] == 1}
+    # the kill left the two ok rows (and the failed ones are missing: they are cheap to re-run;
+    # that ok rows re-run identically is the local-vs-Dask test)
+    keep = [r for r in rows if r["status"] == "ok"]
+    missing = {r["case_id"] for r in rows if r["status"] != "ok"}
+    assert len(keep) == 2 and len(missing) == 2
     for p in part_files(local_copy):
         p.unlink()
     write_batch(local_copy, [{k: v for k, v in r.items() if k not in ("run_id", "batch")}
@@ -25,18 +28,12 @@ def test_resume_runs_only_missing_cases(local_copy, tiny_spec, H):
 
     with pytest.raises(BraceDesignError, match="already holds a sweep.*--resume"):
         run_sweep(tiny_spec, local_copy, executor="serial")
-    s = run_sweep(tiny_spec, local_copy, executor="serial", resume=True, save_designs=True)
+    s = run_sweep(tiny_spec, local_copy, executor="serial", resume=True)
     assert set(s.executed) == missing and s.n_skipped == 2
     assert not stale.exists()
     after = load_results(local_copy)
     assert after.num_rows == 4
     assert H.stable_rows(after) == H.stable_rows(full)  # the re-run cases match the first run
-    # save_designs: the ok case's design.json round-trips to the row's metrics
-    from brace_design import model
-    ok = next(r for r in after.to_pylist() if r["status"] == "ok" and r["case_id"] in missing)
-    d = model.from_json((local_copy / "designs" / f"{ok['case_id']}.json").read_text(),
-                        expect=model.BraceDesign)
-    assert d.metrics["upper.gci"] == ok["upper.gci"] and d.seed == 1
     runs = json.loads((local_copy / "sweep.json").read_text())["runs"]
     assert [r["cases_run"] for r in runs] == [4, 2] and runs[-1]["resume"] is True
     # nothing left: a second resume runs nothing

@@ -93,6 +93,17 @@ def test_local_and_dask_give_identical_rows(local_run, dask_run, H):
     m = json.loads((dask_run[0] / "sweep.json").read_text())
     assert m["runs"][-1]["executor"] == "dask"
     assert m["runs"][-1]["dask"]["dask_worker_threads"] == 2
+    # save_designs: the parent wrote each ok case's design.json; it holds the row's metrics
+    from brace_design import model
+    rows = load_results(dask_run[0]).to_pylist()
+    ok = [r for r in rows if r["status"] == "ok"]
+    assert sorted(p.stem for p in (dask_run[0] / "designs").glob("*.json")) == \
+        sorted(r["case_id"] for r in ok)
+    for r in ok:
+        d = model.from_json((dask_run[0] / "designs" / f"{r['case_id']}.json").read_text(),
+                            expect=model.BraceDesign)
+        assert d.seed == r["seed"] and d.metrics["upper.gci"] == r["upper.gci"]
+        assert d.metrics["lower.scale"] == r["lower.scale"]
 
 
 def test_row_equals_a_direct_run_of_the_case(local_run, tiny_spec, tmp_path):
@@ -160,6 +171,8 @@ def test_fit_failure_is_a_row_and_fitted_rings_are_reused(tmp_path, H):
     """A clearance the arms leave no room for fails in the fit (FitError row, no rings); cases
     sharing a patient reuse its fitted rings in a process (rings_cached) with equal geometry."""
     from brace_design.sweep import run_sweep
+    from brace_design.sweep import worker
+    worker._RINGS_CACHE.clear()  # earlier in-process (serial) tests fitted the same patient
     spec = H.write_spec(tmp_path / "s", H.SPEC.replace('"L16-50-150", ', "")
                         .replace("task_scale = [0.3]", "task_scale = [0.3]\nclearance_mm = [5, 60]"))
     run_sweep(spec, tmp_path / "o", executor="serial")
@@ -173,3 +186,44 @@ def test_fit_failure_is_a_row_and_fitted_rings_are_reused(tmp_path, H):
     assert [r["rings_cached"] for r in five] == [False, True]
     geo = [{k: v for k, v in r.items() if k.startswith("rings.")} for r in five]
     assert geo[0] == geo[1] and len(geo[0]) == 9
+
+
+def test_torso_model_scan_passes_the_scan_distance_field(tmp_path, H, monkeypatch):
+    """torso_model = 'scan' gives optimise_anchors the scan's trunk signed-distance field
+    (captured by a stand-in optimiser, so the test is cheap); a rings.json without a recorded
+    scan is a failed row naming the fix."""
+    pytest.importorskip("brace_design.scans.distance")
+    import brace_design.anchors.optimise as opt
+    from brace_design import model
+    from brace_design.errors import DesignError
+    from brace_design.examples import girl_158_rings
+    from brace_design.sweep import SweepSpec, run_case
+
+    seen = {}
+
+    def fake(rings, actuator, **kw):
+        seen["req"] = kw["requirements"]
+        raise DesignError("stand-in optimiser")
+
+    monkeypatch.setattr(opt, "optimise_anchors", fake)
+    (tmp_path / "rings.json").write_text(model.to_json(girl_158_rings()))
+    spec = SweepSpec.from_toml(H.write_spec(tmp_path, H.SPEC.replace(
+        "task_scale = [0.3]", 'task_scale = [0.3]\ntorso_model = ["rings", "scan"]').replace(
+        "seeds = [0, 1]", "seeds = [0]").replace('"L16-50-150", "too-long"', '"L16-50-150"')
+        + '[patients.files]\nrings = ["rings.json"]\n'))
+    rows = {(c.inputs["patient_kind"], c.inputs["torso_model"]): run_case(c)["row"]
+            for c in spec.cases()}
+    assert len(rows) == 4
+    run_case(next(c for c in spec.cases() if c.inputs["torso_model"] == "scan"
+                  and c.inputs["patient_kind"] == "synthetic"))
+    field = seen["req"].surface_distance
+    assert field is not None and field.describe().startswith("trunk signed-distance field")
+    # it is the trunk: negative at the pelvic ring centre, positive 10 cm outside the ring
+    import numpy as np
+    assert field(np.zeros(3)) < -0.05 and field(np.array([0.3, 0.0, 0.0])) > 0.05
+    r = rows[("synthetic", "scan")]
+    assert r["error"] == "stand-in optimiser" and r["time_torso_s"] > 0
+    assert rows[("synthetic", "rings")]["time_torso_s"] < 0.05
+    r = rows[("rings", "scan")]
+    assert r["status"] == "failed" and r["error_type"] == "ScanError"
+    assert "records no scan file" in r["error"] and "torso_model = 'rings'" in r["error"]
