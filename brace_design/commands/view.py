@@ -135,9 +135,12 @@ def register(app: typer.Typer) -> None:
         except OSError as e:
             raise BraceDesignError(f"cannot serve on {host}:{port} ({e}); try another --port or "
                                    "--host") from None
-        bound = server.get_port()
-        shown_host = "localhost" if host in ("127.0.0.1", "localhost") else host
-        typer.echo(f"viewer at http://{shown_host}:{bound}  (on a headless machine: ssh -L "
-                   f"{bound}:localhost:{bound} USER@HOST, then open http://localhost:{bound}); "
-                   "Ctrl-C stops it")
-        serve_forever(server, viewer)
+        try:        # Ctrl-C at any point from here on stops the server and exits 0
+            bound = server.get_port()
+            shown_host = "localhost" if host in ("127.0.0.1", "localhost") else host
+            typer.echo(f"viewer at http://{shown_host}:{bound}  (on a headless machine: ssh -L "
+                       f"{bound}:localhost:{bound} USER@HOST, then open http://localhost:{bound}); "
+                       "Ctrl-C stops it")
+            serve_forever(server, viewer)
+        except KeyboardInterrupt:
+            server.stop()

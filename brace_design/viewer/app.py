@@ -43,7 +43,7 @@ def _from_gui(v) -> np.ndarray:
     return np.concatenate([v[:3] * 1e-3, np.deg2rad(v[3:])])
 
 
-def readout_markdown(view: PoseView, design, extra: str = "") -> str:
+def readout_markdown(view: PoseView, design, extra: str = "", torso_error: float = 0.0) -> str:
     """The readout panel: 12 leg lengths and stroke margins (mm), the smallest leg-leg clearance
     and largest U-joint bend per module, and every violated constraint."""
     rows = ["| leg | L (mm) | margin (mm) | |", "|---|---:|---:|---|"]
@@ -61,9 +61,9 @@ def readout_markdown(view: PoseView, design, extra: str = "") -> str:
         lines.append("")
     if view.torso is not None:
         k = int(np.argmin(view.torso))
-        lines.append(f"leg-scan clearance: closest {MODULE_NAMES[k // 6]} leg {k % 6} at "
-                     f"{view.torso[k] * 1e3:+.1f} mm (nearest-vertex distance, within about half the "
-                     f"scan's vertex spacing)")
+        lines.append(f"leg-torso (scanned trunk, arms excluded): closest {MODULE_NAMES[k // 6]} leg "
+                     f"{k % 6} at {view.torso[k] * 1e3:+.1f} mm (up to ~{torso_error * 1e3:.0f} mm "
+                     "optimistic)")
         lines.append("")
     if view.violations:
         lines.append("**Violated:**")
@@ -71,7 +71,7 @@ def readout_markdown(view: PoseView, design, extra: str = "") -> str:
         lines += [f"- {v}" for v in view.violations]
     else:
         lines.append("No constraint violated (stroke, U-joint bend, leg-leg"
-                     + (", leg-scan)." if view.torso is not None else ")."))
+                     + (", leg-torso)." if view.torso is not None else ")."))
     if extra:
         lines += ["", extra]
     return "\n".join(lines)
@@ -284,7 +284,8 @@ class ViewerApp:
             extra = (f"SimLog t = {self.simlog.t[k]:.3f} s, loop gap {self.simlog.violation[k] * 1e3:.3f} mm, "
                      f"measured lengths differ from the IK of the logged ring poses by up to "
                      f"{np.abs(self.simlog.L_true[k] - view.L).max() * 1e3:.3f} mm")
-        self.readout.content = readout_markdown(view, self.design, extra)
+        err = self.scene.torso.error_bound if self.scene.torso is not None else 0.0
+        self.readout.content = readout_markdown(view, self.design, extra, err)
         self.view = view
 
     @staticmethod

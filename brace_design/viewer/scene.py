@@ -39,7 +39,7 @@ from ..model import MODULE_NAMES, RING_LEVELS, BraceDesign, Ring
 
 __all__ = ["GREEN", "AMBER", "RED", "STROKE_WARN", "BEND_WARN", "CLEARANCE_WARN",
            "MeshPrim", "PointsPrim", "CylinderPrim", "SpherePrim", "SegmentsPrim", "FramePrim",
-           "BracePose", "PoseView", "Scene", "ScanGeometry", "KitMesh", "TorsoDistance",
+           "BracePose", "PoseView", "Scene", "ScanGeometry", "KitMesh", "TrunkDistance",
            "build_scene", "pose_view", "ring_band_mesh", "status_colour", "leg_status",
            "slider_ranges", "jump_targets", "z_to_wxyz", "matrix_to_wxyz", "closest_points"]
 
@@ -207,40 +207,68 @@ class KitMesh:
         object.__setattr__(self, "faces", _ro(self.faces, np.int64))
 
 
-class TorsoDistance:
-    """Signed distance (m, > 0 outside the body) from points in P to a scan mesh, for the engine's
-    ``leg_torso_clearance``: the distance to the nearest scan vertex, signed by that vertex's
-    area-weighted normal. Over-estimates the true point-surface distance by at most about half
-    the vertex spacing (``spacing / 2``, reported in the readout); cheap enough (a k-d tree query)
-    to run on every slider move. ``inside``: (K, 3) points known to be inside the trunk (the ring
-    centres) that fix the normals' orientation."""
+class TrunkDistance:
+    """Signed distance (m, > 0 outside the trunk) from points in P to the **trunk** of a scan mesh,
+    for the engine's ``leg_torso_clearance``; arms, hands and stray pieces do not count (they move
+    away; the brace need not clear them).
 
-    def __init__(self, scan: ScanGeometry, inside: np.ndarray):
+    The scan is cut every ``step`` (3 mm) over the legs' height span (+- ``pad``) with the scans
+    stage's ``slice_mesh``; in each section the trunk is ``trunk_loop`` (the largest loop, followed
+    from the pelvic ring centre). The distance is to the nearest trunk-loop point in 3D (a k-d tree:
+    ~4 ms per pose), its sign from containment in the section nearest in height. The loop points
+    lie on the surface ~2 mm apart and the sections are ``step`` apart, so the figure
+    over-estimates the true surface distance by at most about ``error_bound`` (reported).
+    Beyond the sliced span points count as outside."""
+
+    def __init__(self, scan: ScanGeometry, design: BraceDesign, step: float = 0.003, pad: float = 0.06):
+        from matplotlib.path import Path as MplPath
         from scipy.spatial import cKDTree
 
+        from ..scans.sections import slice_mesh, trunk_loop
+
         if scan.faces is None:
-            raise ValueError("a point-cloud scan has no surface normals")
+            raise ValueError("a point-cloud scan has no surface to cut")
+        a, b = _joint_centres(design, BracePose.home(design))
+        z = np.concatenate([a[:, 2], b[:, 2]])
+        zs = np.arange(z.min() - pad, z.max() + pad + step / 2, step)
         V, F = np.asarray(scan.vertices), np.asarray(scan.faces)
-        fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])       # 2 x area x normal
-        n = np.zeros_like(V)
-        for c in range(3):
-            np.add.at(n, F[:, c], fn)
-        used = np.linalg.norm(n, axis=1) > 0
-        self.vertices = V[used]
-        self.normals = n[used] / np.linalg.norm(n[used], axis=1, keepdims=True)
-        self.tree = cKDTree(self.vertices)
-        e = np.linalg.norm(V[F[:, 0]] - V[F[:, 1]], axis=1)
-        self.spacing = float(np.median(e))
-        self._sign = 1.0
-        if np.median(self(np.asarray(inside, float).reshape(-1, 3))) > 0:
-            self._sign = -1.0                     # normals point into the body: flip
+        for faces in (F, F[:, ::-1]):       # loops need outward winding; a raw file may be inside-out
+            prev = design.rings.pelvic.p_PR[:2]
+            pts, self.z, self.paths, gaps = [], [], [], []
+            for sec in slice_mesh(V, faces, zs, with_points=True):
+                L = trunk_loop(sec, prev)
+                if L is None or L.points is None or len(L.points) < 3:
+                    continue
+                prev = L.centroid
+                xy = np.asarray(L.points)
+                pts.append(np.column_stack([xy, np.full(len(xy), sec.z)]))
+                self.z.append(sec.z)
+                self.paths.append(MplPath(xy))
+                gaps.append(np.median(np.linalg.norm(np.diff(xy, axis=0), axis=1)))
+            if pts:
+                break
+        else:
+            raise ValueError("no trunk section found in the scan over the legs' height span")
+        self.z = np.asarray(self.z)
+        self.tree = cKDTree(np.concatenate(pts))
+        self.spacing = float(np.median(gaps))
+        self.error_bound = float(np.hypot(self.spacing, step) / 2)
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
-        """(M, 3) points in P (m) -> (M,) signed distances (m), > 0 outside."""
+        """(M, 3) points in P (m) -> (M,) signed distances (m), > 0 outside the trunk."""
         P = np.asarray(points, float).reshape(-1, 3)
-        d, i = self.tree.query(P)
-        side = np.einsum("ij,ij->i", P - self.vertices[i], self.normals[i])
-        return self._sign * np.where(side >= 0, 1.0, -1.0) * d
+        d, _ = self.tree.query(P)
+        k = np.clip(np.searchsorted(self.z, P[:, 2]), 1, len(self.z) - 1) if len(self.z) > 1 \
+            else np.zeros(len(P), int)
+        if len(self.z) > 1:
+            k = np.where(np.abs(self.z[k - 1] - P[:, 2]) < np.abs(self.z[k] - P[:, 2]), k - 1, k)
+        half = (self.z[1] - self.z[0]) if len(self.z) > 1 else 0.0
+        inside = np.zeros(len(P), bool)
+        span = (P[:, 2] >= self.z[0] - half) & (P[:, 2] <= self.z[-1] + half)
+        for kk in np.unique(k[span]):
+            sel = span & (k == kk)
+            inside[sel] = self.paths[kk].contains_points(P[sel, :2])
+        return np.where(inside, -d, d)
 
 
 # ---------------------------------------------------------------------------------- helpers
@@ -407,8 +435,8 @@ class PoseView:
     platform; bend_limit: (12,). clearance: (2, 15) body-to-body clearance (m, axis distance minus
     ``body_diameter``) of the pairs ``LEG_PAIRS`` per module (< 0 = bodies overlap).
     legs: 12 rods + 12 bodies; joints: 24 spheres; markers: clearance segments (may be empty).
-    violations: one line per violated constraint (mm, deg). torso: (12,) leg body to scan
-    clearance (m, ``leg_torso_clearance``) or None without a scan mesh.
+    violations: one line per violated constraint (mm, deg). torso: (12,) leg body to scanned
+    trunk clearance (m, ``leg_torso_clearance``) or None without a scan mesh.
     """
 
     pose: BracePose
@@ -439,10 +467,10 @@ TORSO_MARGIN = 0.005   #: m, required leg-torso clearance (the engine's ``check_
 
 
 def pose_view(design: BraceDesign, pose: BracePose | None = None,
-              torso: TorsoDistance | None = None) -> PoseView:
+              torso: TrunkDistance | None = None) -> PoseView:
     """Legs, joints, clearance markers and the engine's checks for ``pose`` (default: home).
-    With ``torso`` (a signed distance to the scan) the legs' torso clearance is checked too
-    (``kinematics.leg_torso_clearance``, required ``TORSO_MARGIN``)."""
+    With ``torso`` (a signed distance to the scanned trunk, :class:`TrunkDistance`) the legs'
+    torso clearance is checked too (``kinematics.leg_torso_clearance``, required ``TORSO_MARGIN``)."""
     pose = pose or BracePose.home(design)
     bk = BraceKinematics.from_design(design)
     T_pel = np.asarray(design.rings.pelvic.T_PR)
@@ -528,8 +556,8 @@ def pose_view(design: BraceDesign, pose: BracePose | None = None,
     if torso_cl is not None:
         for k in range(12):
             if torso_cl[k] < TORSO_MARGIN:
-                viol.append(f"leg-scan: {_leg_label(k)} body {torso_cl[k] * 1e3:+.1f} mm from the scanned "
-                            f"surface (< {TORSO_MARGIN * 1e3:.0f} mm; arms in the scan count)")
+                viol.append(f"leg-torso: {_leg_label(k)} body {torso_cl[k] * 1e3:+.1f} mm from the scanned "
+                            f"trunk (< {TORSO_MARGIN * 1e3:.0f} mm)")
     return PoseView(pose, ring_T, ring_delta, _ro(L), _ro(margin), states, _ro(bend),
                     _ro(bend_limit), _ro(clearance), tuple(legs), tuple(joints), markers, tuple(viol),
                     None if torso_cl is None else _ro(torso_cl))
@@ -606,7 +634,7 @@ class Scene:
     home: PoseView
     parts: dict = field(default_factory=dict)
     notes: tuple[str, ...] = ()
-    torso: TorsoDistance | None = None
+    torso: TrunkDistance | None = None
 
     def update(self, pose: BracePose) -> PoseView:
         """The pose-dependent primitives for ``pose`` (see :func:`pose_view`), with the torso
@@ -625,7 +653,10 @@ def build_scene(design: BraceDesign, *, scan: ScanGeometry | None = None,
     torso = None
     if scan is not None:
         if scan.faces is not None:
-            torso = TorsoDistance(scan, np.array([r.p_PR for r in design.rings]))
+            try:
+                torso = TrunkDistance(scan, design)
+            except ValueError as e:
+                notes.append(f"no leg-torso check: {e}")
             meshes.append(MeshPrim("/scan", scan.vertices, scan.faces, SCAN_COLOUR, "scan",
                                    "patient", scan_opacity))
         else:

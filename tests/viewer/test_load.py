@@ -167,23 +167,24 @@ def test_real_kit_mounts_hold_the_joint_centres(tmp_path):
     assert sc.parts["mount"] == len(design.mounts) and sc.parts["ring"] == sum(k.kind == "ring" for k in kit)
 
 
-def test_torso_distance_against_the_exact_surface_distance(fitted):
-    """Nearest-vertex signed distance vs trimesh's exact closest point (unsigned) and vs
-    containment in the scan's own section at the mid-ring height (sign)."""
+def test_trunk_distance_against_the_exact_surface_distance(fitted):
+    """Trunk signed distance vs trimesh's exact closest point (unsigned) and vs containment in the
+    scan's own section at the mid-ring height (sign); points inside an arm are outside the trunk."""
     import trimesh
     from shapely.geometry import Point
 
-    from brace_design.viewer.scene import TorsoDistance
+    from brace_design.viewer.scene import TrunkDistance
 
     design, path, _, _ = fitted
     scan, _ = load_scan(path, design.rings.source)
-    td = TorsoDistance(scan, np.array([r.p_PR for r in design.rings]))
+    td = TrunkDistance(scan, design)
     m = trimesh.Trimesh(scan.vertices, scan.faces, process=False)
     ring = design.rings.mid
     sec = m.section(plane_origin=ring.p_PR, plane_normal=[0, 0, 1])
     planar, to_3d = sec.to_2D(to_2D=np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, -ring.p_PR[2]],
                                               [0, 0, 0, 1.0]]))
-    trunk = next(p for p in planar.polygons_full if p.contains(Point(ring.p_PR[0], ring.p_PR[1])))
+    polys = sorted(planar.polygons_full, key=lambda p: -p.area)
+    trunk = next(p for p in polys if p.contains(Point(ring.p_PR[0], ring.p_PR[1])))
     for off in (+0.012, -0.012):
         xy = np.asarray(trunk.buffer(off).exterior.coords)[::5]
         P = np.column_stack([xy, np.full(len(xy), ring.p_PR[2])])
@@ -191,5 +192,11 @@ def test_torso_distance_against_the_exact_surface_distance(fitted):
         exact = trimesh.proximity.closest_point(m, P)[1]
         assert np.all(np.sign(sd) == np.sign(off))
         err = np.abs(sd) - exact
-        assert err.min() >= -1e-9 and err.max() <= td.spacing      # never closer than the surface
-        assert np.abs(sd).max() <= abs(off) + td.spacing
+        assert err.min() >= -1e-9 and err.max() <= td.error_bound      # never closer than the surface
+    arms = [p for p in polys if p is not trunk and p.area > 0.002]
+    assert arms, "the example scan has arms beside the mid ring"
+    for arm in arms:
+        c = arm.representative_point()
+        inside_arm = np.array([[c.x, c.y, ring.p_PR[2]]])
+        d = td(inside_arm)[0]       # outside the trunk; in 3D at most the in-plane gap
+        assert 0.01 < d <= trunk.exterior.distance(c) + td.error_bound

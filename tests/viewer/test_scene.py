@@ -245,11 +245,11 @@ def test_slider_ranges_and_jump_targets(design):
 
 @pytest.mark.parametrize("flip", [False, True])
 def test_torso_distance_on_an_analytic_cylinder(design, flip):
-    """A cylinder 'torso' (radius 0.16 m, finely meshed, either winding): the signed distance
-    equals rho - R within the vertex spacing, and legs passing through it are reported."""
+    """A cylinder 'torso' (radius 0.16 m, either winding): the signed distance equals rho - R
+    within its stated error bound, and legs passing through it are reported."""
     import trimesh
 
-    from brace_design.viewer.scene import ScanGeometry, TorsoDistance
+    from brace_design.viewer.scene import ScanGeometry, TrunkDistance
 
     R, n, dz = 0.16, 300, 0.004
     th = np.linspace(0, 2 * np.pi, n, endpoint=False)
@@ -262,14 +262,18 @@ def test_torso_distance_on_an_analytic_cylinder(design, flip):
     assert trimesh.Trimesh(V, F).is_winding_consistent
     F = F[:, ::-1] if flip else F
     scan = ScanGeometry(V, F)
-    td = TorsoDistance(scan, np.array([r.p_PR for r in design.rings]))
+    td = TrunkDistance(scan, design)
     rng = np.random.default_rng(2)
     ang = rng.uniform(0, 2 * np.pi, 200)
     rho = rng.uniform(0.10, 0.22, 200)
     P = np.column_stack([rho * np.cos(ang), rho * np.sin(ang), rng.uniform(-0.05, 0.25, 200)])
     want = rho - R
     got = td(P)
-    assert np.all(np.abs(got - want) <= td.spacing)
+    assert td.error_bound < 0.003
+    assert np.all(np.sign(got) == np.sign(want))
+    err = np.abs(got) - np.abs(want)                # the nearest loop point is never closer
+    sagitta = R * (1 - np.cos(np.pi / n))           # the 300-facet tube lies inside the cylinder
+    assert err.min() >= -sagitta - 1e-9 and err.max() <= td.error_bound + sagitta
     # legs of the baseline design sit ~20 mm outside the rings (a up to 0.15 m): a 0.16 m torso
     # swallows some of them; the view lists exactly the legs whose clearance is below 5 mm
     from brace_design.kinematics import leg_torso_clearance
@@ -280,7 +284,7 @@ def test_torso_distance_on_an_analytic_cylinder(design, flip):
                               for i, g in enumerate((design.lower, design.upper))])
     np.testing.assert_allclose(view.torso, want_cl)
     bad = {k for k in range(12) if want_cl[k] < 0.005}
-    assert bad and sum("leg-scan" in v for v in view.violations) == len(bad)
+    assert bad and sum("leg-torso" in v for v in view.violations) == len(bad)
 
 
 def test_pose_list_task_spaces_get_sliders_and_targets(design):
