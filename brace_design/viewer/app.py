@@ -84,6 +84,7 @@ class ViewerApp:
     Attributes for tests and scripts: ``ring_nodes`` (level -> FrameHandle), ``frame_nodes``,
     ``leg_nodes`` (name -> CylinderHandle), ``joint_nodes``, ``mesh_nodes``, ``sliders``
     (module -> 6 slider handles, mm / deg), ``jump_dropdowns``/``jump_buttons`` (module -> handle),
+    ``jump_groups`` (module -> [translation, rotation] button groups of the axis extremes),
     ``time_slider``/``play``/``speed`` (None without a SimLog), ``readout``, ``view`` (the
     current PoseView).
     """
@@ -105,6 +106,7 @@ class ViewerApp:
         self.sliders: dict = {}
         self.jump_dropdowns: dict = {}
         self.jump_buttons: dict = {}
+        self.jump_groups: dict = {}
         self.view: PoseView = scene.home
         self.source = "sliders"
         self._build_scene()
@@ -168,6 +170,18 @@ class ViewerApp:
                     h.on_update(self._on_slider)
                     sl.append(h)
                 self.sliders[name] = sl
+                for title, dofs in (("jump: translation", ("x", "y", "z")), ("jump: rotation", ("rx", "ry", "rz"))):
+                    short = {f"{sg}{d}": k for d in dofs for sg in "-+" for k in targets
+                             if k.startswith(f"{sg}{d} (")}
+                    if short:
+                        grp = gui.add_button_group(title, tuple(short),
+                                                   hint="one click: this module to a task-space axis "
+                                                        "extreme (the other module keeps its pose)")
+
+                        def _grp(evt, name=name, short=short, targets=targets):
+                            self.jump(name, targets[short[evt.target.value]])
+                        grp.on_click(_grp)
+                        self.jump_groups.setdefault(name, []).append(grp)
                 dd = gui.add_dropdown("jump to", tuple(targets), initial_value="home")
                 btn = gui.add_button("go", hint="set this module's sliders to the chosen pose")
 

@@ -97,6 +97,13 @@ def test_server_builds_the_scene_follows_the_sliders_and_stops_cleanly(design):
         assert [h.value for h in app.sliders["upper"]] == pytest.approx([0, 0, 0, 0, 0, 10.0])
         assert app.sliders["lower"][2].value == pytest.approx(8.0)  # the other module kept
         check_against_engine()
+        # one-click extremes: the rotation button group
+        trans, rot = app.jump_groups["lower"]
+        rot.value = "-ry"                                          # a click on "-ry"
+        assert [h.value for h in app.sliders["lower"]] == pytest.approx([0, 0, 0, 0, -6.0, 0])
+        trans.value = "+y"
+        assert [h.value for h in app.sliders["lower"]] == pytest.approx([0, 20.0, 0, 0, 0, 0])
+        check_against_engine()
         # far out of stroke: legs red in the scene, the readout says so
         app.apply(BracePose.from_displacements(design, [0, 0, 0.05, 0, 0, 0]))     # 50 mm heave
         reds = [k for k in range(12) if tuple(app.leg_nodes[f"/legs/rod_{k:02d}"].color) == RED]
