@@ -97,6 +97,8 @@ def resolve_inputs(path: str | Path, *, scan: str | Path | None = None, kit: str
                                    "give a `brace-design run` output folder or a design.json")
     else:
         design_path = path
+    if design_path.parent.name == "2_design" and (design_path.parent.parent / "1_rings").is_dir():
+        run_dir = design_path.parent.parent        # RUN/2_design/design.json: still a run folder
     design = read_model(design_path, BraceDesign)
     source = dict(design.rings.source or {})
     if run_dir is not None and "T_scan_patient" not in source and (run_dir / "1_rings" / "rings.json").is_file():

@@ -72,6 +72,15 @@ def test_run_folder_finds_design_scan_kit_and_log(fitted, tmp_path):
     assert inp.design_path == run / "2_design" / "design.json"
     assert inp.scan_path is not None and inp.scan_path.resolve() == path.resolve()
     assert inp.kit_dir is None and inp.simlog_path is None
+    # the run's kit and log are found from the folder or from its design.json
+    (run / "1_rings").mkdir()
+    (run / "3_kit").mkdir()
+    (run / "3_kit" / "kit.json").write_text("{}")
+    (run / "4_sim").mkdir()
+    (run / "4_sim" / "simlog.npz").write_bytes(b"")
+    for p in (run, run / "2_design" / "design.json", run / "2_design"):
+        inp = resolve_inputs(p)
+        assert inp.kit_dir == run / "3_kit" and inp.simlog_path == run / "4_sim" / "simlog.npz", p
     # a scan recorded by a relative path is found beside the run
     src = dict(design.rings.source, file=path.name)
     import dataclasses
