@@ -31,7 +31,6 @@ def render_png(scene: Scene, view: PoseView | None = None, *, dpi: int = 110,
                max_scan_faces: int = 12000, elev: float = 18.0, azim: float = -62.0) -> bytes:
     """PNG bytes of ``scene`` at ``view`` (default home): scan (subsampled faces, translucent),
     ring and mount meshes moved by ``view.ring_delta``, legs coloured as in the viewer. Axes in mm."""
-    import matplotlib
     from matplotlib.figure import Figure
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 

@@ -8,7 +8,7 @@ import pytest
 
 from brace_design.errors import BraceDesignError
 from brace_design.model import to_json
-from brace_design.viewer.load import load_kit, load_scan, resolve_inputs, scan_to_patient
+from brace_design.viewer.load import load_kit, load_scan, resolve_inputs
 
 
 def _trunk_section(P, F, ring):
