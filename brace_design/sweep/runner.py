@@ -129,6 +129,14 @@ def _iter_local(todo, save: bool, workers: int, **_) -> Iterator[dict]:
                         "memory is short)") from None
                 yield res
                 submit()
+    except BaseException:
+        # interrupted (Ctrl-C, a progress callback, a dead worker): stop the running cases now
+        # rather than letting the interpreter's exit wait for them (a case can take minutes)
+        procs = list((getattr(ex, "_processes", None) or {}).values())  # shutdown() clears it
+        ex.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            proc.terminate()
+        raise
     finally:
         ex.shutdown(wait=False, cancel_futures=True)
 
