@@ -280,10 +280,16 @@ class SweepSpec:
         """The cases this spec expands to (see :func:`expand_cases`)."""
         return expand_cases(self)
 
+    def validated(self) -> "SweepSpec":
+        """The spec checked as if read from TOML (for specs built in Python): every value in
+        range, cross-field rules, axes normalised to tuples (a bare ``task_scale=0.3`` becomes
+        ``(0.3,)``), relative paths resolved against the working directory. Raises SpecError."""
+        return _from_dict(self.to_dict(), Path.cwd(), "spec")
+
 
 def load_spec(spec: "SweepSpec | str | Path") -> SweepSpec:
-    """A SweepSpec as is, or read from a TOML path."""
-    return spec if isinstance(spec, SweepSpec) else SweepSpec.from_toml(spec)
+    """A SweepSpec (checked with :meth:`SweepSpec.validated`), or one read from a TOML path."""
+    return spec.validated() if isinstance(spec, SweepSpec) else SweepSpec.from_toml(spec)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -491,9 +497,9 @@ def _edge(f: _F, v):
         if v.n is not None:
             d["n"] = v.n
         return d
-    if isinstance(v, tuple):
+    if isinstance(v, (tuple, list)):
         return [_edge(f, x) for x in v]
-    if f.kind == "float" and isinstance(v, float):
+    if f.kind == "float" and isinstance(v, (float, int)) and not isinstance(v, bool):
         return float(f"{v * f.factor:.12g}")
     return v
 
@@ -504,7 +510,7 @@ def _emit(obj, fields) -> dict:
         v = obj[f.attr] if isinstance(obj, dict) else getattr(obj, f.attr)
         if v is None or (f.kind == "paths" and not v):
             continue
-        out[f.key] = list(v) if f.kind == "paths" else _edge(f, v)
+        out[f.key] = ([v] if isinstance(v, str) else list(v)) if f.kind == "paths" else _edge(f, v)
     return out
 
 

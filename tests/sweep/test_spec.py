@@ -190,3 +190,18 @@ def test_bad_spec_errors_name_the_field_and_the_fix(text, what, fix, tmp_path):
 
 def test_expand_cases_matches_count(tiny_spec):
     assert len(expand_cases(tiny_spec)) == count_cases(tiny_spec) == 4
+
+
+def test_specs_built_in_python_are_checked_and_normalised(tmp_path):
+    from brace_design.sweep import DesignSpace, OptimiserOptions, SyntheticPatients, load_spec
+    s = SweepSpec(synthetic=SyntheticPatients(age=[12, 15], stature_m=1.5),
+                  design=DesignSpace(task_scale=0.3, hole_pitch_m=[0.0, 0.01]),
+                  optimiser=OptimiserOptions(budget=0.05, seeds=0))
+    v = load_spec(s)
+    assert v.synthetic.age == (12, 15) and v.synthetic.stature_m == (1.5,)
+    assert v.design.task_scale == (0.3,) and v.design.hole_pitch_m == (0.0, 0.01)
+    assert v.optimiser.seeds == (0,) and len(v.cases()) == 4
+    with pytest.raises(SpecError, match="design.task_scale = -1"):
+        load_spec(SweepSpec(synthetic=SyntheticPatients(), design=DesignSpace(task_scale=(-1.0,))))
+    with pytest.raises(SpecError, match="no patients"):
+        load_spec(SweepSpec())
