@@ -66,7 +66,8 @@ def run_sweep(spec: Path, out: Path, *, dask: Optional[str] = None, workers: Opt
         tid = prog.add_task("cases", total=None, counts="")
 
         def progress(done, total, row):
-            counts[row["status"] if row["status"] in counts else "error"] += 1
+            if row is not None:
+                counts[row["status"] if row["status"] in counts else "error"] += 1
             prog.update(tid, completed=done, total=total,
                         counts=f"ok {counts['ok']}  failed {counts['failed']}  "
                                f"error {counts['error']}")

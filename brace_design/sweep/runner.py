@@ -257,7 +257,8 @@ def run_sweep(spec: SweepSpec | str | Path, out_dir: str | Path, executor: str =
     or ``"dask"`` (``address``: a scheduler address, an existing ``distributed.Client``, or
     ``"local-cluster"``/None for a LocalCluster of ``workers`` single-threaded workers;
     ``cluster_kwargs`` go to LocalCluster, e.g. ``{"processes": False}``). progress:
-    ``callback(done, total, row)`` after each case (in this process). resume: required when
+    ``callback(done, total, row)`` once with ``(0, total, None)`` before the first case, then
+    after each case (in this process). resume: required when
     ``out_dir`` already holds a sweep; cases whose id is in the dataset are skipped (with
     ``retry_failed`` failed / error rows are run again; the new row supersedes the old in
     :func:`load_results`). save_designs: override the spec's flag (design.json per ok case).
@@ -325,6 +326,8 @@ def run_sweep(spec: SweepSpec | str | Path, out_dir: str | Path, executor: str =
         last_flush = time.perf_counter()
 
     status = "finished"
+    if progress is not None:
+        progress(0, len(todo), None)
     try:
         if todo:
             for res in _ITER[executor](todo, save, workers=n_workers, address=address,

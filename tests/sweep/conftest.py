@@ -74,7 +74,7 @@ def local_run(tiny_spec, tmp_path_factory):
     out = tmp_path_factory.mktemp("local") / "out"
     seen = []
     summary = run_sweep(tiny_spec, out, executor="local", workers=2,
-                        progress=lambda d, t, row: seen.append((d, t, row["case_id"])))
+                        progress=lambda d, t, row: seen.append((d, t, row and row["case_id"])))
     return out, summary, seen
 
 

@@ -58,7 +58,7 @@ def test_interrupt_flushes_finished_rows_and_resume_completes(tmp_path, H):
     out = tmp_path / "out"
 
     def stop(done, total, row):
-        if done == 1:
+        if done == 1 and row is not None:
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):

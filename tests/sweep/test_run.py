@@ -18,8 +18,9 @@ def test_local_run_rows_and_summary(local_run, tiny_spec):
     assert t.num_rows == 4 == summary.n_cases == summary.n_run
     assert summary.n_skipped == 0 and summary.n_ok == 2 and summary.n_failed == 2
     assert summary.n_error == 0
-    assert [d for d, _, _ in seen] == [1, 2, 3, 4] and {tt for _, tt, _ in seen} == {4}
-    assert {c for _, _, c in seen} == {c.case_id for c in tiny_spec.cases()}
+    assert [d for d, _, _ in seen] == [0, 1, 2, 3, 4] and {tt for _, tt, _ in seen} == {4}
+    assert seen[0][2] is None
+    assert {c for _, _, c in seen[1:]} == {c.case_id for c in tiny_spec.cases()}
     rows = {r["case_id"]: r for r in t.to_pylist()}
     for c in tiny_spec.cases():
         r = rows[c.case_id]
