@@ -132,7 +132,7 @@ def run_pipeline(scan: str | Path, out: str | Path, options: PipelineOptions | N
     ok = ok and stage("optimise", "2_design", lambda d: run_optimise(
         out / "1_rings" / "rings.json", d, actuator=o.actuator, actuator_upper=o.actuator_upper,
         seed=o.seed, budget=o.budget, accept_partial=True, suggest=o.suggest_actuators,
-        console=console))
+        scan=scan, console=console))
     ok = ok and stage("export", "3_kit", lambda d: _export(out / "2_design" / "design.json", d,
                                                            console))
     if ok and o.simulate:

@@ -35,7 +35,8 @@ from ..model import (ActuatorSpec, BraceDesign, CorrectiveLoad, ModuleGeometry, 
 from .baseline import symmetric_design
 from .fast import CONSTRAINTS, ModuleProblem, evaluate_chunked, objective_terms
 from .layout import Layout, LayoutOptions
-from .requirements import MODULE_RINGS, Requirements, module_wrenches, trunk_distance
+from .requirements import (MODULE_RINGS, Requirements, module_wrenches, torso_model_record,
+                           trunk_distance)
 from .verify import Verification, verify_module
 
 OBJECTIVES = ("lex", "gci", "force")
@@ -518,8 +519,7 @@ def optimise_anchors(rings: RingSet, actuator: ActuatorSpec | str | None = None,
     x0 = None
     if baseline:
         base_design, base_params = baseline_for(rings, actuators, tasks, load, req, objective, seed)
-        if lay_opt.shared_mid:
-            x0 = _encode_design(lay, base_design)
+        x0 = _encode_design(lay, base_design)
     x, res, history, polish_info, fine = _run_search(rings, lay, actuators, tasks, load, req,
                                                      objective, seed, budget, threads, progress, x0,
                                                      polish)
@@ -598,8 +598,7 @@ def optimise_anchors(rings: RingSet, actuator: ActuatorSpec | str | None = None,
                          "leg_margin_m": req.leg_margin, "torso_margin_m": req.torso_margin,
                          "keepouts": [dataclasses.asdict(k) for k in req.keepouts],
                          "limits": dataclasses.asdict(req.limits),
-                         "torso_model": "scan surface distance" if req.surface_distance else
-                         "ring ellipses minus clearance, interpolated"},
+                         "torso_model": torso_model_record(req)},
         "actuators": {m: a.name for m, a in actuators.items()},
         "design_vector": x.tolist(), "parameter_names": lay.names,
         "search": {"generations": int(res.nit), "evaluations": int(polish_info.get("evals", 0)) + int(polish_info["de_evals"]),

@@ -176,3 +176,30 @@ def trunk_distance(rings: RingSet) -> SurfaceDistance:
         return (rho - 1.0) / g
 
     return dist
+
+
+def scan_trunk_distance(scan, rings: RingSet, limits: MountLimits | None = None,
+                        spacing: float = 0.004):
+    """The trunk signed-distance field of a scan (``scans.Scan`` in the rings' patient frame, e.g.
+    ``scans.distance.scan_in_patient_frame``) over every height a leg can reach: from below the
+    lowest joint to above the highest (ring levels -+ band / 2 + dz_reach + 20 mm).
+    Returns a ``scans.distance.TrunkDistanceField`` (callable like :data:`SurfaceDistance`)."""
+    from ..scans.distance import trunk_distance_field
+
+    lim = limits or MountLimits()
+    zs = [r.p_PR[2] for r in rings]
+    reach = max(r.band_width for r in rings) / 2 + lim.dz_reach + 0.02
+    return trunk_distance_field(scan, min(zs) - reach, max(zs) + reach, spacing=spacing)
+
+
+def torso_model_record(req: "Requirements") -> dict:
+    """How the leg-torso clearance was computed, for a design's provenance."""
+    sd = req.surface_distance
+    if sd is None:
+        return {"kind": "ring ellipses minus clearance, interpolated in height (no scan)"}
+    rec = dict(getattr(sd, "source", {}) or {"kind": "user surface distance callable"})
+    if hasattr(sd, "describe"):
+        rec["description"] = sd.describe()
+    if getattr(sd, "notes", ()):
+        rec["notes"] = list(sd.notes)
+    return rec

@@ -43,8 +43,11 @@ def metrics_table(design) -> str:
                 continue
             vs = fmt.format(v * f)
             bs = fmt.format(b * f) if b is not None else "-"
-            r = (f"{v / b:.2f}" if b not in (None, 0) and np.isfinite(v / b) else
-                 ("inf" if b == 0 and v > 0 else "-"))
+            # a ratio only where the baseline's value is meaningful: a zero bend at a scale-0
+            # baseline (its single centre pose) would print as 1e15
+            tiny = b is not None and abs(b * f) < 1e-6
+            r = (f"{v / b:.2f}" if b is not None and not tiny and np.isfinite(v / b) else
+                 ("inf" if tiny and key == "scale" and v > 0 else "-"))
             lines.append(f"{label:38s} {mod:6s} {vs:>9s} {bs:>9s} {r:>7s}")
     prov = design.provenance.get("modules", {})
     for mod in ("lower", "upper"):
@@ -120,6 +123,34 @@ def plot_anchors(design, path: Path) -> None:
     plt.close(fig)
 
 
+def torso_field(rings, rings_path: Path, scan: Optional[Path], no_scan: bool, limits):
+    """The trunk the leg-torso clearance is checked against: the scan the rings were fitted to
+    (``scan``, or the file recorded in rings.json when it is found with the same sha256, looked up
+    as given and beside rings.json), or with ``no_scan`` the ring surrogate.
+    Returns (TrunkDistanceField or None, a one-line note for the user)."""
+    from ..anchors.requirements import scan_trunk_distance
+    from ..scans.distance import scan_in_patient_frame
+
+    if no_scan:
+        return None, "ring surrogate (--no-scan): the trunk between rings is interpolated"
+    src = rings.source or {}
+    if scan is None:
+        rec = src.get("file")
+        cands = [Path(rec), Path(rings_path).parent / Path(rec).name] if rec else []
+        found = [c for c in cands if c.is_file()]
+        if not found:
+            return None, (f"ring surrogate: the scan {rec or '(not recorded)'} was not found; pass "
+                          "--scan FILE to check the clearance against the scan itself")
+        import hashlib
+        if hashlib.sha256(found[0].read_bytes()).hexdigest() != src.get("sha256"):
+            return None, (f"ring surrogate: {found[0]} has changed since the rings were fitted; "
+                          "pass --scan FILE (the scan that was fitted)")
+        scan = found[0]
+    field = scan_trunk_distance(scan_in_patient_frame(scan, src), rings, limits)
+    extra = f"; {field.notes[0]}" if field.notes else ""
+    return field, f"scan {Path(scan).name} ({field.describe()}){extra}"
+
+
 def run_optimise(rings_path: Path, out: Path, *, actuator: Optional[str] = None,
                  actuator_upper: Optional[str] = None, seed: int = 0, budget: float = 1.0,
                  objective: str = "lex", separate_mounts: bool = False, asymmetric: bool = False,
@@ -127,6 +158,7 @@ def run_optimise(rings_path: Path, out: Path, *, actuator: Optional[str] = None,
                  leg_margin_mm: float = 3.0, torso_margin_mm: float = 5.0,
                  bend_limit_deg: float = 40.0, no_keepouts: bool = False,
                  accept_partial: bool = False, suggest: bool = True, threads: int = 2,
+                 scan: Optional[Path] = None, no_scan: bool = False,
                  quiet: bool = False, console=None):
     """The command's body as a function (CLI, pipeline, tests). Returns the BraceDesign."""
     from rich.console import Console
@@ -144,6 +176,12 @@ def run_optimise(rings_path: Path, out: Path, *, actuator: Optional[str] = None,
     req = Requirements(stroke_margin=stroke_margin_mm / 1e3, leg_margin=leg_margin_mm / 1e3,
                        torso_margin=torso_margin_mm / 1e3, bend_limit=np.deg2rad(bend_limit_deg),
                        **({"keepouts": ()} if no_keepouts else {}))
+    field, note = torso_field(rings, rings_path, scan, no_scan, req.limits)
+    if field is not None:
+        import dataclasses
+        req = dataclasses.replace(req, surface_distance=field)
+    if not quiet:
+        console.print(f"leg-torso clearance: {note}")
     lay = LayoutOptions(shared_mid=not separate_mounts, symmetric=not asymmetric,
                         hole_pitch=None if hole_pitch_mm is None else hole_pitch_mm / 1e3)
     with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.fields[best]}"),
@@ -212,6 +250,11 @@ def register(app: typer.Typer) -> None:
                                             "even if a module reaches scale < 1"),
         no_suggest: bool = typer.Option(False, "--no-suggest", help="Skip the catalogue search "
                                         "for modules short of scale 1 (faster)"),
+        scan: Optional[Path] = typer.Option(None, "--scan", help="The scan the rings were fitted "
+                                            "to, for the leg-torso clearance (default: the file "
+                                            "recorded in rings.json, if found unchanged)"),
+        no_scan: bool = typer.Option(False, "--no-scan", help="Check leg-torso clearance against "
+                                     "the ring surrogate instead of the scan"),
         quiet: bool = typer.Option(False, "--quiet", "-q"),
     ) -> None:
         """Optimise anchor-hole placement on fitted rings -> design.json + plots + metrics table."""
@@ -221,4 +264,4 @@ def register(app: typer.Typer) -> None:
                      stroke_margin_mm=stroke_margin_mm, leg_margin_mm=leg_margin_mm,
                      torso_margin_mm=torso_margin_mm, bend_limit_deg=bend_limit_deg,
                      no_keepouts=no_keepouts, accept_partial=accept_partial,
-                     suggest=not no_suggest, quiet=quiet)
+                     suggest=not no_suggest, scan=scan, no_scan=no_scan, quiet=quiet)
