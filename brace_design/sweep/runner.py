@@ -283,9 +283,58 @@ def run_sweep(spec: SweepSpec | str | Path, out_dir: str | Path, executor: str =
     out = Path(out_dir).absolute()
     check_out_dir(out, resume)
     cases = spec.cases()
-    done = _res.done_case_ids(out, include_failed=not retry_failed) if out.exists() else set()
-    todo = [c for c in cases if c.case_id not in done]
     out.mkdir(parents=True, exist_ok=True)
+    lock = _acquire_lock(out)
+    try:
+        return _run_locked(spec, out, cases, executor, address, workers, progress, resume,
+                           retry_failed, save, batch, flush_seconds, cluster_kwargs, t_start)
+    finally:
+        lock.unlink(missing_ok=True)
+
+
+LOCK = ".sweep.lock"
+
+
+def _pid_alive(pid) -> bool:
+    try:
+        os.kill(int(pid), 0)
+    except (ProcessLookupError, ValueError, TypeError):
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _acquire_lock(out: Path) -> Path:
+    """Create ``out/.sweep.lock`` (O_EXCL) so two runs never work on one folder at once; a
+    lock left by a dead process on this host is taken over."""
+    p = out / LOCK
+    host = socket.gethostname()
+    for _ in range(2):
+        try:
+            fd = os.open(p, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            try:
+                other = json.loads(p.read_text())
+            except (OSError, ValueError):
+                other = {}
+            if other.get("host") == host and not _pid_alive(other.get("pid")):
+                p.unlink(missing_ok=True)  # stale: that run was killed
+                continue
+            raise BraceDesignError(
+                f"{out}: another sweep run is using this folder (pid {other.get('pid', '?')} on "
+                f"{other.get('host', '?')} since {other.get('started_utc', '?')}); wait for it, "
+                f"or delete {p} if that run is dead") from None
+        with os.fdopen(fd, "w") as f:
+            json.dump({"pid": os.getpid(), "host": host, "started_utc": _now()}, f)
+        return p
+    raise BraceDesignError(f"{out}: cannot take the sweep lock {p}; delete it if no run is active")
+
+
+def _run_locked(spec, out, cases, executor, address, workers, progress, resume, retry_failed,
+                save, batch, flush_seconds, cluster_kwargs, t_start) -> SweepSummary:
+    done = _res.done_case_ids(out, include_failed=not retry_failed)
+    todo = [c for c in cases if c.case_id not in done]
     _res.remove_stale_temporaries(out)
     run_id = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ") + "-" + uuid.uuid4().hex[:6]
     summary = SweepSummary(out, run_id, len(cases), len(cases) - len(todo))

@@ -82,3 +82,23 @@ def test_out_dir_that_is_not_a_sweep_is_refused(tmp_path, tiny_spec):
     with pytest.raises(BraceDesignError, match="workers must be"):
         run_sweep(tiny_spec, tmp_path / "o", workers=0)
     assert not (tmp_path / "o").exists()
+
+
+def test_one_run_per_folder_lock(tmp_path, H):
+    import os
+    import socket
+    spec = H.write_spec(tmp_path / "s", H.SPEC.replace('"L16-50-150", ', "")
+                        .replace("seeds = [0, 1]", "seeds = [0]"))
+    out = tmp_path / "out"
+    run_sweep(spec, out, executor="serial")
+    lock = out / ".sweep.lock"
+    assert not lock.exists()                              # released after the run
+    lock.write_text(json.dumps({"pid": os.getpid(), "host": socket.gethostname(),
+                                "started_utc": "now"}))   # a live run (this process)
+    with pytest.raises(BraceDesignError, match="another sweep run is using this folder"):
+        run_sweep(spec, out, executor="serial", resume=True, retry_failed=True)
+    assert lock.exists()                                  # not ours to remove
+    dead = 2 ** 22 + 12345                                # above pid_max: no such process
+    lock.write_text(json.dumps({"pid": dead, "host": socket.gethostname()}))
+    s = run_sweep(spec, out, executor="serial", resume=True, retry_failed=True)
+    assert s.n_run == 1 and not lock.exists()             # the stale lock was taken over
