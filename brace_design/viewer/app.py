@@ -43,9 +43,10 @@ def _from_gui(v) -> np.ndarray:
     return np.concatenate([v[:3] * 1e-3, np.deg2rad(v[3:])])
 
 
-def readout_markdown(view: PoseView, design, extra: str = "", torso_error: float = 0.0) -> str:
+def readout_markdown(view: PoseView, design, extra: str = "", torso=None) -> str:
     """The readout panel: 12 leg lengths and stroke margins (mm), the smallest leg-leg clearance
-    and largest U-joint bend per module, and every violated constraint."""
+    and largest U-joint bend per module, the smallest leg-torso clearance and what it is measured
+    against (``torso``: the scene's :class:`~.scene.TorsoCheck`), and every violated constraint."""
     rows = ["| leg | L (mm) | margin (mm) | |", "|---|---:|---:|---|"]
     mark = {"ok": "ok", "warn": "**< 5 mm**", "out": "**OUT**"}
     for k in range(12):
@@ -61,9 +62,10 @@ def readout_markdown(view: PoseView, design, extra: str = "", torso_error: float
         lines.append("")
     if view.torso is not None:
         k = int(np.argmin(view.torso))
-        lines.append(f"leg-torso (scanned trunk, arms excluded): closest {MODULE_NAMES[k // 6]} leg "
-                     f"{k % 6} at {view.torso[k] * 1e3:+.1f} mm (up to ~{torso_error * 1e3:.0f} mm "
-                     "optimistic)")
+        what = torso.label if torso is not None and torso.label else "scanned trunk"
+        need = f", required {torso.margin * 1e3:g} mm" if torso is not None else ""
+        lines.append(f"leg-torso clearance vs the {what}: closest {MODULE_NAMES[k // 6]} leg "
+                     f"{k % 6} at {view.torso[k] * 1e3:+.1f} mm{need}")
         lines.append("")
     if view.violations:
         lines.append("**Violated:**")
@@ -298,8 +300,7 @@ class ViewerApp:
             extra = (f"SimLog t = {self.simlog.t[k]:.3f} s, loop gap {self.simlog.violation[k] * 1e3:.3f} mm, "
                      f"measured lengths differ from the IK of the logged ring poses by up to "
                      f"{np.abs(self.simlog.L_true[k] - view.L).max() * 1e3:.3f} mm")
-        err = self.scene.torso.error_bound if self.scene.torso is not None else 0.0
-        self.readout.content = readout_markdown(view, self.design, extra, err)
+        self.readout.content = readout_markdown(view, self.design, extra, self.scene.torso)
         self.view = view
 
     @staticmethod

@@ -151,7 +151,9 @@ def load_scan(path: str | Path, source: dict, *, face_budget: int = SCAN_FACE_BU
               ) -> tuple[ScanGeometry, list[str]]:
     """Read the scan file and map it into the patient frame with the rings source's
     ``T_scan_patient``. Returns (ScanGeometry in P (m), notes). Meshes above ``face_budget`` faces
-    are decimated for the browser (vertex clustering)."""
+    are decimated for the browser (vertex clustering). When the file is the one the rings were
+    fitted to (same sha256), it is also re-read with ``scans.distance.scan_in_patient_frame``
+    (``ScanGeometry.patient_scan``) so the leg-torso field is built exactly as the optimiser's."""
     from ..scans.scan import decimate_clustering, read_geometry
 
     path = Path(path)
@@ -161,17 +163,26 @@ def load_scan(path: str | Path, source: dict, *, face_budget: int = SCAN_FACE_BU
                                "be placed; fit the rings with `brace-design fit` on this scan")
     notes = []
     sha = source.get("sha256")
-    if sha:
-        digest = hashlib.sha256(path.read_bytes()).hexdigest()
-        if digest != sha:
-            notes.append(f"{path.name} differs from the scan the rings were fitted to (sha256); "
-                         "it may not line up")
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    if sha and digest != sha:
+        notes.append(f"{path.name} differs from the scan the rings were fitted to (sha256); "
+                     "it may not line up")
     V, F, _ = read_geometry(path)
     P = scan_to_patient(V, T)
+    full = None
+    if F is not None and sha == digest:
+        # the optimiser's own input for the trunk distance field: the same file, cleaned and
+        # placed by the recorded units/axes (scans.distance.scan_in_patient_frame)
+        from ..scans.distance import scan_in_patient_frame
+        try:
+            full = scan_in_patient_frame(path, source)
+        except BraceDesignError as e:
+            notes.append(f"the scan could not be re-read for the leg-torso field ({e}); the "
+                         "displayed mesh is used")
     if F is not None and len(F) > face_budget:
         P, F, cell = decimate_clustering(P, F, face_budget)
         notes.append(f"scan decimated to {len(F)} faces for display (cell {cell * 1e3:.1f} mm)")
-    return ScanGeometry(P, F, str(path)), notes
+    return ScanGeometry(P, F, str(path), digest, full), notes
 
 
 def load_kit(kit_dir: str | Path, design: BraceDesign) -> tuple[tuple[KitMesh, ...], list[str]]:

@@ -27,6 +27,7 @@ a clearance marker joins the closest points of two actuator bodies closer than `
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -39,7 +40,8 @@ from ..model import MODULE_NAMES, RING_LEVELS, BraceDesign, Ring
 
 __all__ = ["GREEN", "AMBER", "RED", "STROKE_WARN", "BEND_WARN", "CLEARANCE_WARN",
            "MeshPrim", "PointsPrim", "CylinderPrim", "SpherePrim", "SegmentsPrim", "FramePrim",
-           "BracePose", "PoseView", "Scene", "ScanGeometry", "KitMesh", "TrunkDistance",
+           "BracePose", "PoseView", "Scene", "ScanGeometry", "KitMesh", "TorsoCheck",
+           "torso_check", "design_torso_model", "TORSO_MARGIN",
            "build_scene", "pose_view", "ring_band_mesh", "status_colour", "leg_status",
            "slider_ranges", "jump_targets", "z_to_wxyz", "matrix_to_wxyz", "closest_points"]
 
@@ -178,12 +180,17 @@ class FramePrim:
 # ---------------------------------------------------------------------------------- inputs
 @dataclass(frozen=True, eq=False)
 class ScanGeometry:
-    """A torso scan already mapped into P: vertices (V, 3) m, faces (F, 3) int or None (points).
-    source: the file it came from (for the summary)."""
+    """A torso scan already mapped into P: vertices (V, 3) m, faces (F, 3) int or None (points),
+    as displayed (possibly decimated). source: the file it came from (for the summary); sha256:
+    its content hash ("" unknown). patient_scan: the same file re-read at full resolution as a
+    ``scans.Scan`` in P by ``scans.distance.scan_in_patient_frame`` (the optimiser's input for
+    its trunk distance field), or None (then the field is built from ``vertices``/``faces``)."""
 
     vertices: np.ndarray
     faces: np.ndarray | None
     source: str = ""
+    sha256: str = ""
+    patient_scan: object = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "vertices", _ro(self.vertices))
@@ -207,68 +214,125 @@ class KitMesh:
         object.__setattr__(self, "faces", _ro(self.faces, np.int64))
 
 
-class TrunkDistance:
-    """Signed distance (m, > 0 outside the trunk) from points in P to the **trunk** of a scan mesh,
-    for the engine's ``leg_torso_clearance``; arms, hands and stray pieces do not count (they move
-    away; the brace need not clear them).
+TORSO_MARGIN = 0.005   #: m, required leg-torso clearance when the design records none (the optimiser's default)
+TORSO_POINTS = 21      #: points per leg body in the leg-torso check (the optimiser's dense verification)
+SCAN_FIELD_KIND = "scan signed-distance field"   #: ``torso_model["kind"]`` of a scan-checked design
 
-    The scan is cut every ``step`` (3 mm) over the legs' height span (+- ``pad``) with the scans
-    stage's ``slice_mesh``; in each section the trunk is ``trunk_loop`` (the largest loop, followed
-    from the pelvic ring centre). The distance is to the nearest trunk-loop point in 3D (a k-d tree:
-    ~4 ms per pose), its sign from containment in the section nearest in height. The loop points
-    lie on the surface ~2 mm apart and the sections are ``step`` apart, so the figure
-    over-estimates the true surface distance by at most about ``error_bound`` (reported).
-    Beyond the sliced span points count as outside."""
 
-    def __init__(self, scan: ScanGeometry, design: BraceDesign, step: float = 0.003, pad: float = 0.06):
-        from matplotlib.path import Path as MplPath
-        from scipy.spatial import cKDTree
+@dataclass(frozen=True, eq=False)
+class TorsoCheck:
+    """The torso the viewer's leg-torso clearance is measured against, chosen to be the one the
+    design was checked against (its ``provenance["requirements"]["torso_model"]``).
 
-        from ..scans.sections import slice_mesh, trunk_loop
+    distance: signed distance (m, > 0 outside) from points (..., 3) in P (m) to the trunk: a
+    ``scans.distance.TrunkDistanceField`` built like ``brace-design optimise`` builds it
+    (``anchors.requirements.scan_trunk_distance`` of the scan in the patient frame, arms
+    excluded), or the ring surrogate ``anchors.requirements.trunk_distance(rings)``.
+    kind: ``"scan"`` or ``"rings"``. margin: required clearance (m; the design's
+    ``torso_margin_m``). n_points: samples per leg body (``kinematics.leg_torso_clearance``).
+    label: what the readout calls it. same_as_design: True when it is the very torso model the
+    design's metrics were computed against (same scan sha256 / ring surrogate), so the figures
+    agree with ``metrics["<module>.min_torso_margin_m"] + margin`` at the same pose."""
 
-        if scan.faces is None:
-            raise ValueError("a point-cloud scan has no surface to cut")
-        a, b = _joint_centres(design, BracePose.home(design))
-        z = np.concatenate([a[:, 2], b[:, 2]])
-        zs = np.arange(z.min() - pad, z.max() + pad + step / 2, step)
-        V, F = np.asarray(scan.vertices), np.asarray(scan.faces)
-        for faces in (F, F[:, ::-1]):       # loops need outward winding; a raw file may be inside-out
-            prev = design.rings.pelvic.p_PR[:2]
-            pts, self.z, self.paths, gaps = [], [], [], []
-            for sec in slice_mesh(V, faces, zs, with_points=True):
-                L = trunk_loop(sec, prev)
-                if L is None or L.points is None or len(L.points) < 3:
-                    continue
-                prev = L.centroid
-                xy = np.asarray(L.points)
-                pts.append(np.column_stack([xy, np.full(len(xy), sec.z)]))
-                self.z.append(sec.z)
-                self.paths.append(MplPath(xy))
-                gaps.append(np.median(np.linalg.norm(np.diff(xy, axis=0), axis=1)))
-            if pts:
-                break
-        else:
-            raise ValueError("no trunk section found in the scan over the legs' height span")
-        self.z = np.asarray(self.z)
-        self.tree = cKDTree(np.concatenate(pts))
-        self.spacing = float(np.median(gaps))
-        self.error_bound = float(np.hypot(self.spacing, step) / 2)
+    distance: object
+    kind: str
+    margin: float = TORSO_MARGIN
+    n_points: int = TORSO_POINTS
+    label: str = ""
+    same_as_design: bool = False
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
-        """(M, 3) points in P (m) -> (M,) signed distances (m), > 0 outside the trunk."""
-        P = np.asarray(points, float).reshape(-1, 3)
-        d, _ = self.tree.query(P)
-        k = np.clip(np.searchsorted(self.z, P[:, 2]), 1, len(self.z) - 1) if len(self.z) > 1 \
-            else np.zeros(len(P), int)
-        if len(self.z) > 1:
-            k = np.where(np.abs(self.z[k - 1] - P[:, 2]) < np.abs(self.z[k] - P[:, 2]), k - 1, k)
-        half = (self.z[1] - self.z[0]) if len(self.z) > 1 else 0.0
-        inside = np.zeros(len(P), bool)
-        span = (P[:, 2] >= self.z[0] - half) & (P[:, 2] <= self.z[-1] + half)
-        for kk in np.unique(k[span]):
-            sel = span & (k == kk)
-            inside[sel] = self.paths[kk].contains_points(P[sel, :2])
-        return np.where(inside, -d, d)
+        return self.distance(points)
+
+
+def design_torso_model(design: BraceDesign) -> dict:
+    """The design's record of the torso its leg-torso clearance was checked against ({} if none)."""
+    req = (design.provenance or {}).get("requirements") or {}
+    rec = req.get("torso_model")
+    return dict(rec) if isinstance(rec, dict) else {}
+
+
+def _scan_from_geometry(scan: ScanGeometry):
+    """A ``scans.Scan`` (already in P) from displayed geometry, for the distance field."""
+    from ..scans.scan import Scan
+
+    return Scan(np.asarray(scan.vertices, float), np.asarray(scan.faces), np.eye(4),
+                {"file": scan.source, "sha256": scan.sha256 or None, "kind": "mesh"})
+
+
+def torso_check(design: BraceDesign, scan: ScanGeometry | None = None) -> tuple[TorsoCheck | None, list[str]]:
+    """The leg-torso check of ``design`` (see :class:`TorsoCheck`) and notes for the user.
+
+    * The design was checked against the ring surrogate (``torso_model`` kind "ring ellipses
+      ...", e.g. ``optimise --no-scan``): the same surrogate, scan or not.
+    * Against a scan, or the design records nothing (hand-made): the scan's trunk distance field
+      with the design's recorded grid spacing and mount limits, from ``scan.patient_scan`` (the
+      full-resolution scan re-read by ``scans.distance.scan_in_patient_frame``: the optimiser's
+      exact input) or else from the displayed mesh (with a note when the figures may differ).
+    * No mesh scan: no check (None), with a note."""
+    from ..anchors.requirements import MountLimits, scan_trunk_distance, trunk_distance
+    from ..errors import BraceDesignError
+
+    rec = design_torso_model(design)
+    req = (design.provenance or {}).get("requirements") or {}
+    margin = float(req.get("torso_margin_m", TORSO_MARGIN))
+    kind = str(rec.get("kind", ""))
+    notes: list[str] = []
+    if kind.startswith("ring"):
+        return TorsoCheck(trunk_distance(design.rings), "rings", margin,
+                          label="ring surrogate (ring ellipses minus clearance, interpolated; the "
+                                "torso this design was checked against, not the scan)",
+                          same_as_design=True), notes
+    if scan is None or scan.faces is None:
+        why = "no scan" if scan is None else "a point-cloud scan has no surface"
+        if kind == SCAN_FIELD_KIND:
+            notes.append(f"no leg-torso check: the design was checked against the scan "
+                         f"{Path(str(rec.get('file', ''))).name or '(unnamed)'} and {why} is loaded "
+                         "here; give it with --scan")
+        elif scan is not None:
+            notes.append("point-cloud scan: no leg-torso check (needs a surface)")
+        return None, notes
+    if kind and kind != SCAN_FIELD_KIND:
+        notes.append(f"the design's torso model ({kind}) cannot be rebuilt here; the leg-torso "
+                     "figure uses the scan's trunk distance field instead")
+    try:
+        limits = MountLimits(**req["limits"]) if isinstance(req.get("limits"), dict) else None
+    except TypeError:
+        limits = None
+    spacing = float(rec.get("spacing_m", 0.004))
+    full = scan.patient_scan is not None
+    candidates = [scan.patient_scan] if full else [_scan_from_geometry(scan)]
+    if not full:        # a raw file may be inside-out: the sections need outward winding
+        s0 = candidates[0]
+        candidates.append(type(s0)(s0.vertices, s0.faces[:, ::-1], s0.T_scan_aligned, s0.info))
+    field, err = None, None
+    for sc in candidates:
+        try:
+            field = scan_trunk_distance(sc, design.rings, limits, spacing=spacing)
+            break
+        except BraceDesignError as e:
+            err = e
+    if field is None:
+        notes.append(f"no leg-torso check: {err}")
+        return None, notes
+    same = (kind == SCAN_FIELD_KIND and full and bool(scan.sha256)
+            and rec.get("sha256") == scan.sha256)
+    if kind == SCAN_FIELD_KIND and not same:
+        notes.append("the leg-torso figure is measured to "
+                     + ("the displayed scan" if not full else Path(scan.source).name)
+                     + ", not exactly the scan field the design was checked against (another file "
+                     "or not re-read); it may differ from the design's metrics")
+    if same and rec.get("z_range_m") is not None and not np.allclose(
+            field.source.get("z_range_m", []), rec["z_range_m"], atol=1e-9):
+        same = False
+        notes.append("the trunk distance field covers other heights than the design's; the "
+                     "leg-torso figure may differ from the design's metrics")
+    notes += [f"trunk field: {n}" for n in field.notes]
+    what = "the optimiser's field" if same else "trunk signed-distance field"
+    return TorsoCheck(field, "scan", margin,
+                      label=f"scanned trunk, arms excluded ({what}, {field.spacing * 1e3:g} mm grid, "
+                            "~0.2 mm from the exact surface)",
+                      same_as_design=same), notes
 
 
 # ---------------------------------------------------------------------------------- helpers
@@ -435,8 +499,9 @@ class PoseView:
     platform; bend_limit: (12,). clearance: (2, 15) body-to-body clearance (m, axis distance minus
     ``body_diameter``) of the pairs ``LEG_PAIRS`` per module (< 0 = bodies overlap).
     legs: 12 rods + 12 bodies; joints: 24 spheres; markers: clearance segments (may be empty).
-    violations: one line per violated constraint (mm, deg). torso: (12,) leg body to scanned
-    trunk clearance (m, ``leg_torso_clearance``) or None without a scan mesh.
+    violations: one line per violated constraint (mm, deg). torso: (12,) leg body to trunk
+    clearance (m, ``leg_torso_clearance`` against the :class:`TorsoCheck` of the scene: the scan's
+    trunk field or the ring surrogate, whichever the design was checked against) or None.
     """
 
     pose: BracePose
@@ -463,14 +528,15 @@ def _leg_label(k: int) -> str:
     return f"{MODULE_NAMES[k // 6]} leg {k % 6}"
 
 
-TORSO_MARGIN = 0.005   #: m, required leg-torso clearance (the engine's ``check_interference`` default)
-
-
 def pose_view(design: BraceDesign, pose: BracePose | None = None,
-              torso: TrunkDistance | None = None) -> PoseView:
+              torso: "TorsoCheck | None" = None) -> PoseView:
     """Legs, joints, clearance markers and the engine's checks for ``pose`` (default: home).
-    With ``torso`` (a signed distance to the scanned trunk, :class:`TrunkDistance`) the legs'
-    torso clearance is checked too (``kinematics.leg_torso_clearance``, required ``TORSO_MARGIN``)."""
+    With ``torso`` (a :class:`TorsoCheck`, see :func:`torso_check`; a bare signed-distance callable
+    counts as a scan with margin ``TORSO_MARGIN``) the legs' torso clearance is checked too
+    (``kinematics.leg_torso_clearance`` with ``torso.n_points`` per leg, required
+    ``torso.margin``), each module against the trunk placed with its lower ring at this pose."""
+    if torso is not None and not isinstance(torso, TorsoCheck):
+        torso = TorsoCheck(torso, "scan", label="signed distance given")
     pose = pose or BracePose.home(design)
     bk = BraceKinematics.from_design(design)
     T_pel = np.asarray(design.rings.pelvic.T_PR)
@@ -505,7 +571,8 @@ def pose_view(design: BraceDesign, pose: BracePose | None = None,
     bend_limit = np.repeat([g.bend_limit for g in geoms], 6)
     torso_cl = None
     if torso is not None:
-        torso_cl = np.concatenate([leg_torso_clearance(g, T[None], T_lower_ring[m], torso)[0]
+        torso_cl = np.concatenate([leg_torso_clearance(g, T[None], T_lower_ring[m], torso.distance,
+                                                       n_points=torso.n_points)[0]
                                    for m, (g, T) in enumerate(zip(geoms, T_mod))])
 
     legs = []
@@ -555,9 +622,10 @@ def pose_view(design: BraceDesign, pose: BracePose | None = None,
                             f"{-clearance[m, p] * 1e3:.1f} mm")
     if torso_cl is not None:
         for k in range(12):
-            if torso_cl[k] < TORSO_MARGIN:
-                viol.append(f"leg-torso: {_leg_label(k)} body {torso_cl[k] * 1e3:+.1f} mm from the scanned "
-                            f"trunk (< {TORSO_MARGIN * 1e3:.0f} mm)")
+            if torso_cl[k] < torso.margin:
+                what = "the ring surrogate" if torso.kind == "rings" else "the scanned trunk"
+                viol.append(f"leg-torso: {_leg_label(k)} body {torso_cl[k] * 1e3:+.1f} mm from {what} "
+                            f"(< {torso.margin * 1e3:g} mm)")
     return PoseView(pose, ring_T, ring_delta, _ro(L), _ro(margin), states, _ro(bend),
                     _ro(bend_limit), _ro(clearance), tuple(legs), tuple(joints), markers, tuple(viol),
                     None if torso_cl is None else _ro(torso_cl))
@@ -634,11 +702,11 @@ class Scene:
     home: PoseView
     parts: dict = field(default_factory=dict)
     notes: tuple[str, ...] = ()
-    torso: TrunkDistance | None = None
+    torso: TorsoCheck | None = None
 
     def update(self, pose: BracePose) -> PoseView:
         """The pose-dependent primitives for ``pose`` (see :func:`pose_view`), with the torso
-        check when the scan is a mesh."""
+        check of :func:`torso_check` when there is one."""
         return pose_view(self.design, pose, self.torso)
 
 
@@ -650,18 +718,14 @@ def build_scene(design: BraceDesign, *, scan: ScanGeometry | None = None,
     meshes: list = []
     parts: dict[str, int] = {}
     notes: list[str] = []
-    torso = None
+    torso, tnotes = torso_check(design, scan)
+    notes += tnotes
     if scan is not None:
         if scan.faces is not None:
-            try:
-                torso = TrunkDistance(scan, design)
-            except ValueError as e:
-                notes.append(f"no leg-torso check: {e}")
             meshes.append(MeshPrim("/scan", scan.vertices, scan.faces, SCAN_COLOUR, "scan",
                                    "patient", scan_opacity))
         else:
             meshes.append(PointsPrim("/scan", scan.vertices, SCAN_COLOUR))
-            notes.append("point-cloud scan: no leg-torso check (needs a surface)")
         parts["scan"] = 1
     else:
         notes.append("no scan shown")

@@ -176,17 +176,26 @@ def test_real_kit_mounts_hold_the_joint_centres(tmp_path):
     assert sc.parts["mount"] == len(design.mounts) and sc.parts["ring"] == sum(k.kind == "ring" for k in kit)
 
 
-def test_trunk_distance_against_the_exact_surface_distance(fitted):
-    """Trunk signed distance vs trimesh's exact closest point (unsigned) and vs containment in the
-    scan's own section at the mid-ring height (sign); points inside an arm are outside the trunk."""
+def test_trunk_field_is_the_optimisers_and_excludes_the_arms(fitted):
+    """The scene's leg-torso field for the fitted scan is, value for value, the one
+    ``brace-design optimise`` builds (``scan_trunk_distance(scan_in_patient_frame(file, source),
+    rings)``); against trimesh's exact closest points on the displayed mesh it is within 0.5 mm
+    12 mm either side of the trunk section at the mid ring (sign included), and points inside an
+    arm count as outside the trunk."""
     import trimesh
     from shapely.geometry import Point
 
-    from brace_design.viewer.scene import TrunkDistance
+    from brace_design.anchors.requirements import scan_trunk_distance
+    from brace_design.scans.distance import scan_in_patient_frame
+    from brace_design.viewer.scene import build_scene
 
     design, path, _, _ = fitted
     scan, _ = load_scan(path, design.rings.source)
-    td = TrunkDistance(scan, design)
+    assert scan.sha256 == design.rings.source["sha256"] and scan.patient_scan is not None
+    td = build_scene(design, scan=scan).torso
+    ref = scan_trunk_distance(scan_in_patient_frame(path, design.rings.source), design.rings)
+    np.testing.assert_array_equal(td.distance.values, ref.values)
+    np.testing.assert_array_equal(td.distance.origin, ref.origin)
     m = trimesh.Trimesh(scan.vertices, scan.faces, process=False)
     ring = design.rings.mid
     sec = m.section(plane_origin=ring.p_PR, plane_normal=[0, 0, 1])
@@ -200,12 +209,10 @@ def test_trunk_distance_against_the_exact_surface_distance(fitted):
         sd = td(P)
         exact = trimesh.proximity.closest_point(m, P)[1]
         assert np.all(np.sign(sd) == np.sign(off))
-        err = np.abs(sd) - exact
-        assert err.min() >= -1e-9 and err.max() <= td.error_bound      # never closer than the surface
+        np.testing.assert_allclose(np.abs(sd), exact, atol=5e-4)
     arms = [p for p in polys if p is not trunk and p.area > 0.002]
     assert arms, "the example scan has arms beside the mid ring"
     for arm in arms:
         c = arm.representative_point()
-        inside_arm = np.array([[c.x, c.y, ring.p_PR[2]]])
-        d = td(inside_arm)[0]       # outside the trunk; in 3D at most the in-plane gap
-        assert 0.01 < d <= trunk.exterior.distance(c) + td.error_bound
+        d = td(np.array([[c.x, c.y, ring.p_PR[2]]]))[0]   # outside the trunk: at most the gap
+        assert 0.01 < d <= trunk.exterior.distance(c) + 5e-4

@@ -243,48 +243,109 @@ def test_slider_ranges_and_jump_targets(design):
     assert margins["worst sampled (stroke)"] <= min(margins[k] for k in extremes) + 1e-12
 
 
-@pytest.mark.parametrize("flip", [False, True])
-def test_torso_distance_on_an_analytic_cylinder(design, flip):
-    """A cylinder 'torso' (radius 0.16 m, either winding): the signed distance equals rho - R
-    within its stated error bound, and legs passing through it are reported."""
+def _cylinder_scan(R=0.11, n=300, dz=0.004, z0=-0.2, z1=0.55, flip=False):
     import trimesh
 
-    from brace_design.viewer.scene import ScanGeometry, TrunkDistance
+    from brace_design.viewer.scene import ScanGeometry
 
-    R, n, dz = 0.16, 300, 0.004
     th = np.linspace(0, 2 * np.pi, n, endpoint=False)
-    z = np.arange(-0.15, 0.35 + 1e-9, dz)
+    z = np.arange(z0, z1 + 1e-9, dz)
     V = np.column_stack([np.tile(R * np.cos(th), len(z)), np.tile(R * np.sin(th), len(z)),
                          np.repeat(z, n)])                                 # open tube, z rows
     i, k = np.meshgrid(np.arange(n), np.arange(len(z) - 1))
     a, b = (k * n + i).ravel(), (k * n + (i + 1) % n).ravel()
     F = np.concatenate([np.stack([a, b, a + n], 1), np.stack([b, b + n, a + n], 1)])
     assert trimesh.Trimesh(V, F).is_winding_consistent
-    F = F[:, ::-1] if flip else F
-    scan = ScanGeometry(V, F)
-    td = TrunkDistance(scan, design)
+    return ScanGeometry(V, F[:, ::-1] if flip else F)
+
+
+@pytest.mark.parametrize("flip", [False, True])
+def test_torso_field_on_an_analytic_cylinder(design, flip):
+    """A cylinder 'torso' (radius 0.11 m, either winding): the scene's leg-torso check is the
+    scans stage's trunk distance field (the optimiser's), equal to rho - R within 0.3 mm; the legs'
+    clearance is the engine's ``leg_torso_clearance`` with that field (21 points per leg, as the
+    optimiser's verification), within 0.3 mm of the analytic clearance, and the legs below the
+    margin are exactly the ones reported."""
+    from brace_design.anchors.requirements import scan_trunk_distance
+    from brace_design.kinematics import leg_segments, leg_torso_clearance
+    from brace_design.scans.distance import TrunkDistanceField
+    from brace_design.scans.scan import Scan
+    from brace_design.viewer.scene import TORSO_MARGIN, TORSO_POINTS
+
+    R = 0.11
+    scan = _cylinder_scan(R, flip=flip)
+    sc = build_scene(design, scan=scan)
+    td = sc.torso
+    assert td.kind == "scan" and isinstance(td.distance, TrunkDistanceField)
+    assert td.margin == TORSO_MARGIN and td.n_points == TORSO_POINTS == 21
+    F = scan.faces[:, ::-1] if flip else scan.faces          # outward winding
+    ref = scan_trunk_distance(Scan(scan.vertices, F, np.eye(4), {}), design.rings)
+    np.testing.assert_array_equal(td.distance.values, ref.values)   # built as the optimiser does
     rng = np.random.default_rng(2)
-    ang = rng.uniform(0, 2 * np.pi, 200)
-    rho = rng.uniform(0.10, 0.22, 200)
-    P = np.column_stack([rho * np.cos(ang), rho * np.sin(ang), rng.uniform(-0.05, 0.25, 200)])
-    want = rho - R
-    got = td(P)
-    assert td.error_bound < 0.003
-    assert np.all(np.sign(got) == np.sign(want))
-    err = np.abs(got) - np.abs(want)                # the nearest loop point is never closer
-    sagitta = R * (1 - np.cos(np.pi / n))           # the 300-facet tube lies inside the cylinder
-    assert err.min() >= -sagitta - 1e-9 and err.max() <= td.error_bound + sagitta
-    # legs of the baseline design sit ~20 mm outside the rings (a up to 0.15 m): a 0.16 m torso
-    # swallows some of them; the view lists exactly the legs whose clearance is below 5 mm
+    ang = rng.uniform(0, 2 * np.pi, 300)
+    rho = rng.uniform(0.07, 0.15, 300)                      # within the field's 50 mm reach
+    P = np.column_stack([rho * np.cos(ang), rho * np.sin(ang), rng.uniform(-0.05, 0.27, 300)])  # inside the box
+    np.testing.assert_allclose(td(P), rho - R, atol=3e-4)
+    # clearance of every leg body at home and at a displaced pose: the engine with the same
+    # field, and the analytic cylinder distance of the same sample points
+    for q_lo, q_up in ((None, None), (np.r_[rng.uniform(-0.01, 0.01, 3), 0, 0, 0.05], None)):
+        pose = BracePose.from_displacements(design, q_lo, q_up)
+        view = sc.update(pose)
+        Tm = BraceKinematics.from_design(design).module_poses(pose.T_P_mid, pose.T_P_upper)
+        Tl = [design.rings.pelvic.T_PR, np.asarray(pose.T_P_mid)]
+        geoms = (design.lower, design.upper)
+        want = np.concatenate([leg_torso_clearance(g, Tm[i][None], Tl[i], td.distance, n_points=21)[0]
+                               for i, g in enumerate(geoms)])
+        np.testing.assert_array_equal(view.torso, want)
+        exact = []
+        for i, g in enumerate(geoms):
+            S, E = leg_segments(g, Tm[i][None])
+            t = np.linspace(0, 1, 21)[:, None]
+            for k in range(6):
+                pts = (S[0, k] + t * (E[0, k] - S[0, k])) @ Tl[i][:3, :3].T + Tl[i][:3, 3]
+                exact.append((np.hypot(pts[:, 0], pts[:, 1]) - R).min() - g.actuator.body_diameter / 2)
+        np.testing.assert_allclose(view.torso, exact, atol=3e-4)
+    view = sc.home
+    bad = {k for k in range(12) if view.torso[k] < TORSO_MARGIN}
+    # the baseline's leg bodies (radius 14 mm) pass 110-150 mm from the z axis: a 0.11 m torso
+    # comes closer than the 5 mm margin to some of them, not all
+    assert bad and len(bad) < 12
+    assert sum("leg-torso" in v and "scanned trunk" in v for v in view.violations) == len(bad)
+
+
+def test_the_torso_the_design_was_checked_against_is_used(design):
+    """A design checked against the ring surrogate (its provenance says so) is shown against the
+    same surrogate (``anchors.requirements.trunk_distance``), with or without a scan, with its own
+    torso margin; a design checked against a scan that is not loaded gets no figure and a note."""
+    from brace_design.anchors.requirements import trunk_distance
     from brace_design.kinematics import leg_torso_clearance
-    view = pose_view(design, None, td)
-    T = [design.lower.T_home, design.upper.T_home]
-    Tl = [design.rings.pelvic.T_PR, design.rings.mid.T_PR]
-    want_cl = np.concatenate([leg_torso_clearance(g, T[i][None], Tl[i], td)[0]
-                              for i, g in enumerate((design.lower, design.upper))])
-    np.testing.assert_allclose(view.torso, want_cl)
-    bad = {k for k in range(12) if want_cl[k] < 0.005}
-    assert bad and sum("leg-torso" in v for v in view.violations) == len(bad)
+    from brace_design.viewer.app import readout_markdown
+
+    prov = {"requirements": {"torso_margin_m": 0.012, "torso_model": {
+        "kind": "ring ellipses minus clearance, interpolated in height (no scan)"}}}
+    d = dataclasses.replace(design, provenance=prov)
+    sur = trunk_distance(design.rings)
+    for scan in (None, _cylinder_scan()):
+        sc = build_scene(d, scan=scan)
+        assert sc.torso.kind == "rings" and sc.torso.same_as_design and sc.torso.margin == 0.012
+        P = np.random.default_rng(0).normal(size=(50, 3)) * 0.1 + [0, 0, 0.15]
+        np.testing.assert_array_equal(sc.torso(P), sur(P))
+        want = np.concatenate([leg_torso_clearance(g, g.T_home[None], T, sur, n_points=21)[0]
+                               for g, T in ((d.lower, d.rings.pelvic.T_PR), (d.upper, d.rings.mid.T_PR))])
+        np.testing.assert_allclose(sc.home.torso, want, atol=1e-12)
+        bad = [k for k in range(12) if want[k] < 0.012]
+        assert sum("ring surrogate (< 12 mm)" in v for v in sc.home.violations) == len(bad)
+        text = readout_markdown(sc.home, d, torso=sc.torso)
+        assert "ring surrogate" in text and "required 12 mm" in text
+    rec = {"requirements": {"torso_model": {"kind": "scan signed-distance field", "file": "/x/girl.ply",
+                                            "sha256": "0" * 64}}}
+    sc = build_scene(dataclasses.replace(design, provenance=rec))
+    assert sc.torso is None and sc.home.torso is None
+    assert any("girl.ply" in n and "--scan" in n for n in sc.notes)
+    # a displayed mesh that is not the recorded scan: a figure, and a note that it may differ
+    sc = build_scene(dataclasses.replace(design, provenance=rec), scan=_cylinder_scan())
+    assert sc.torso.kind == "scan" and not sc.torso.same_as_design
+    assert any("may differ from the design's metrics" in n for n in sc.notes)
 
 
 def test_pose_list_task_spaces_get_sliders_and_targets(design):
