@@ -38,6 +38,15 @@ MAX_CASES = 200_000
 #: An approximation (a normal distribution about the generator's median stature), documented.
 STATURE_SD = {"F": 0.065, "M": 0.073}
 SAME = "same"
+#: leg-torso clearance models: "auto" = the scan's trunk field when the patient has a scan
+#: (synthetic and scan patients always; a rings.json when the scan it records is found unchanged),
+#: else the ring surrogate - what `brace-design optimise` / `run` do; "scan" insists on the scan
+#: (a rings.json without one is a failed row); "rings" = the ring ellipse surrogate.
+TORSO_MODELS = ("auto", "scan", "rings")
+#: row columns derived from the spec's torso_model that are not part of the case id: the id
+#: follows the model actually used (``torso_model``), so "auto" and "scan" on a synthetic patient
+#: are one case
+TORSO_NOTE_COLUMNS = ("torso_model_requested", "torso_model_note")
 
 
 class SpecError(BraceDesignError):
@@ -116,7 +125,7 @@ _DESIGN = (
     _F("symmetric", "symmetric", "bool", axis=True),
     _F("hole_pitch_mm", "hole_pitch_m", "float", axis=True, factor=1000.0, lo=0, hi=200, unit="mm"),
     _F("clearance_mm", "clearance_m", "float", axis=True, factor=1000.0, lo=0, hi=100, unit="mm"),
-    _F("torso_model", "torso_model", "str", axis=True, choices=("rings", "scan")),
+    _F("torso_model", "torso_model", "str", axis=True, choices=TORSO_MODELS),
     _F("actuators_file", "actuators_file", "path", optional=True),
 )
 _OPT = (
@@ -189,8 +198,10 @@ class DesignSpace:
     task_scale: factor on the default task ellipsoid (both modules). shared_mid: 18 mounts (True)
     or 24. hole_pitch_m: 0 = continuous angles, else holes at this pitch (m). clearance_m: ring
     padding clearance for fitted patients (m; rings.json inputs keep theirs). torso_model:
-    leg-torso clearance against the rings' ellipse surrogate (``"rings"``) or the scan's trunk
-    signed-distance field (``"scan"``, ``scans.distance``; ~2 s more per patient)."""
+    leg-torso clearance against the scan's trunk signed-distance field (``"scan"``,
+    ``scans.distance``; ~2 s more per patient and process), the rings' ellipse surrogate
+    (``"rings"``), or ``"auto"`` (default): the scan whenever the patient has one, as
+    ``brace-design optimise`` does (see :data:`TORSO_MODELS`)."""
 
     actuator: Axis = ("L16-50-150",)
     actuator_upper: Axis = (SAME,)
@@ -199,7 +210,7 @@ class DesignSpace:
     symmetric: Axis = (True,)
     hole_pitch_m: Axis = (0.0,)
     clearance_m: Axis = (0.005,)
-    torso_model: Axis = ("rings",)
+    torso_model: Axis = ("auto",)
     actuators_file: str | None = None
 
 
@@ -717,6 +728,41 @@ def file_sha256(path: str) -> str:
     return _FILE_SHA[key]
 
 
+_RECORDED_SCAN: dict = {}
+
+
+def recorded_scan(rings_path: str) -> tuple[str | None, str]:
+    """The scan a rings.json was fitted to, found as ``brace-design optimise`` finds it (the path
+    recorded in its ``source``, then that file name beside the rings.json) and only if unchanged
+    (same sha256) and placeable (``T_scan_patient`` recorded). Returns (absolute path, "") or
+    (None, why not in one line)."""
+    key = (rings_path, file_sha256(rings_path))
+    if key not in _RECORDED_SCAN:          # the parsed source; the scan itself is checked each time
+        try:
+            src = json.loads(Path(rings_path).read_text()).get("data", {}).get("source") or {}
+        except (OSError, ValueError, AttributeError):
+            src = None
+        _RECORDED_SCAN[key] = src
+    return _find_recorded_scan(Path(rings_path), _RECORDED_SCAN[key])
+
+
+def _find_recorded_scan(rings_path: Path, src) -> tuple[str | None, str]:
+    name = rings_path.name
+    if src is None:
+        return None, f"{name} cannot be read as a rings.json"
+    rec = src.get("file") if isinstance(src, dict) else None
+    if not rec or not src.get("sha256") or "T_scan_patient" not in src:
+        return None, f"{name} records no scan file (rings entered by hand or not fitted by brace-design fit)"
+    cands = [Path(rec), rings_path.parent / rec, rings_path.parent / Path(rec).name]
+    found = [c for c in cands if c.is_file()]
+    if not found:
+        return None, f"the scan {rec} recorded in {name} was not found (looked as given and beside it)"
+    for c in found:
+        if file_sha256(str(c)) == src["sha256"]:
+            return str(c.resolve()), ""
+    return None, f"the scan {found[0]} has changed since {name} was fitted (sha256 differs)"
+
+
 def synthetic_stature(age, sex: str, stature_m, percentile) -> tuple[float, float]:
     """(stature m, percentile) for a synthetic patient: given, from the percentile, or the
     generator's median for the age and sex (percentile 50)."""
@@ -761,6 +807,21 @@ def _case_inputs(spec: SweepSpec, p: dict, d: dict, actuators: dict) -> tuple[di
         run = {"file": p["path"], "file_kind": p["kind"],
                "fit": dict(units=fl.units, up=fl.up, front=fl.front)}
         pid = Path(p["path"]).name
+    asked = d["design.torso_model"]
+    torso_note = ""
+    if p["kind"] != "rings":
+        torso = "rings" if asked == "rings" else "scan"       # a fitted patient has its scan
+    elif asked == "rings":
+        torso = "rings"
+    else:
+        scan_file, why = recorded_scan(p["path"])
+        if scan_file is not None:
+            torso = "scan"
+            run["scan_file"] = scan_file
+        elif asked == "auto":
+            torso, torso_note = "rings", f"auto: {why}; ring surrogate used"
+        else:
+            torso, torso_note = "scan", why                 # the worker fails the case with it
     act = d["design.actuator"]
     act_up = d["design.actuator_upper"]
     act_up = act if act_up == SAME else act_up
@@ -770,7 +831,8 @@ def _case_inputs(spec: SweepSpec, p: dict, d: dict, actuators: dict) -> tuple[di
         actuator=act, actuator_upper=act_up,
         task_scale=float(d["design.task_scale"]),
         shared_mid=bool(d["design.shared_mid"]), symmetric=bool(d["design.symmetric"]),
-        hole_pitch_m=float(d["design.hole_pitch_mm"]), torso_model=d["design.torso_model"],
+        hole_pitch_m=float(d["design.hole_pitch_mm"]), torso_model=torso,
+        torso_model_requested=asked, torso_model_note=torso_note,
         clearance_m=nan if is_rings else float(d["design.clearance_mm"]),
         budget=float(d["optimiser.budget"]), objective=d["optimiser.objective"],
         polish=spec.optimiser.polish, baseline=spec.optimiser.baseline,
@@ -794,8 +856,10 @@ def _canon(x):
 
 def case_id(inputs: dict, run: dict) -> str:
     """16 hex digits of sha256 over the canonical JSON of the case's inputs (floats to 12
-    significant digits; file paths replaced by their content hash; actuator datasheets in full)."""
-    ins = {k: v for k, v in inputs.items() if k not in ("patient_file", "patient")}
-    r = {k: v for k, v in run.items() if k != "file"}
+    significant digits; file paths replaced by their content hash; actuator datasheets in full;
+    the torso model by the one used, not the one asked for: :data:`TORSO_NOTE_COLUMNS`)."""
+    ins = {k: v for k, v in inputs.items()
+           if k not in ("patient_file", "patient") + TORSO_NOTE_COLUMNS}
+    r = {k: v for k, v in run.items() if k not in ("file", "scan_file")}
     text = json.dumps({"inputs": _canon(ins), "run": _canon(r)}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]

@@ -110,9 +110,11 @@ def _fit_case_rings(case, timings: dict):
 def case_requirements(case, rings, scan, timings: dict):
     """``anchors.requirements.Requirements`` for a case: the defaults, with the leg-torso
     clearance checked against the scan's trunk signed-distance field when the case's
-    ``torso_model`` is ``"scan"`` (``anchors.requirements.scan_trunk_distance``; a rings.json
-    patient re-reads the scan recorded in its source, which must exist unchanged), else against
-    the rings' ellipse surrogate (``"rings"``, the optimiser's default)."""
+    ``torso_model`` (the model the case uses, resolved from the spec's "auto" / "scan" / "rings"
+    when the cases were expanded) is ``"scan"`` (``anchors.requirements.scan_trunk_distance``, as
+    ``brace-design optimise``; a rings.json patient re-reads the scan it records, found unchanged
+    by ``spec.recorded_scan``), else against the rings' ellipse surrogate (``"rings"``). The field
+    is cached per process and patient (cases differing in actuator, task or seed share it)."""
     from ..anchors.requirements import Requirements
 
     req = Requirements()
@@ -120,19 +122,40 @@ def case_requirements(case, rings, scan, timings: dict):
     if case.inputs["torso_model"] == "scan":
         import dataclasses
 
-        from ..anchors.requirements import scan_trunk_distance
-        if scan is None:
-            from ..errors import ScanError
-            from ..scans.distance import scan_in_patient_frame
-            src = rings.source or {}
-            if not src.get("file"):
-                raise ScanError("torso_model 'scan': the rings.json records no scan file; use "
-                                "torso_model = 'rings' or give the scan under patients.files.scans")
-            scan = scan_in_patient_frame(src["file"], src)
-        req = dataclasses.replace(req, surface_distance=scan_trunk_distance(scan, rings,
-                                                                            req.limits))
+        key = _rings_key(case)
+        with _RINGS_LOCK:
+            field = _FIELD_CACHE.get(key)
+        if field is None:
+            field = _scan_field(case, rings, scan, req.limits)
+            with _RINGS_LOCK:
+                while len(_FIELD_CACHE) >= _RINGS_CACHE_SIZE:
+                    _FIELD_CACHE.pop(next(iter(_FIELD_CACHE)))
+                _FIELD_CACHE[key] = field
+        req = dataclasses.replace(req, surface_distance=field)
     timings["time_torso_s"] = time.perf_counter() - t
     return req
+
+
+#: per-process cache of trunk distance fields, keyed like ``_RINGS_CACHE`` (one per patient)
+_FIELD_CACHE: dict = {}
+
+
+def _scan_field(case, rings, scan, limits):
+    from ..anchors.requirements import scan_trunk_distance
+
+    if scan is None:
+        from ..errors import ScanError
+        from ..scans.distance import scan_in_patient_frame
+        from .spec import recorded_scan
+
+        path = case.run.get("scan_file")
+        if path is None or not Path(path).is_file():
+            path, why = recorded_scan(case.inputs["patient_file"])
+            if path is None:
+                raise ScanError(f"torso_model 'scan': {why}; use torso_model = 'auto' or 'rings' "
+                                "(ring surrogate), or give the scan under patients.files.scans")
+        scan = scan_in_patient_frame(path, rings.source or {})
+    return scan_trunk_distance(scan, rings, limits)
 
 
 def design_case(case, rings, requirements=None):

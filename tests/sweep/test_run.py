@@ -26,6 +26,9 @@ def test_local_run_rows_and_summary(local_run, tiny_spec):
         r = rows[c.case_id]
         assert r["case_index"] == c.index and r["seed"] == c.inputs["seed"]
         assert r["stature_m"] == 1.58 and r["task_scale"] == 0.3 and r["budget"] == 0.02
+        # no torso_model in the spec: "auto", which for a fitted patient is its scan
+        assert r["torso_model"] == "scan" and r["torso_model_requested"] == "auto"
+        assert r["torso_model_note"] == ""
     # the best / worst scale in the summary are the ok rows' min over modules
     ok = [r for r in rows.values() if r["status"] == "ok"]
     for r in ok:
@@ -39,13 +42,14 @@ def test_local_run_rows_and_summary(local_run, tiny_spec):
     assert not list((out / "results").glob(".*"))
 
 
-def _direct_rings(tmp_path):
+def _direct_rings(tmp_path, with_scan=False):
     from brace_design.fitting import FitOptions, fit_scan_file
     from brace_design.scans.synthetic import anthropometric_params, make_torso
     p = anthropometric_params(15, "F", stature=1.58, girth_scale=0.92, n_around=120, dz=0.005,
                               seed=1)
     path = make_torso(p).save(tmp_path / "torso.ply", units="mm")
-    return fit_scan_file(path, FitOptions(up="z", front="y", clearance=0.005))[0]
+    rings, rep = fit_scan_file(path, FitOptions(up="z", front="y", clearance=0.005))
+    return (rings, rep.scan) if with_scan else rings
 
 
 def test_failing_case_is_a_row_with_its_message(local_run, tmp_path):
@@ -109,15 +113,19 @@ def test_local_and_dask_give_identical_rows(local_run, dask_run, H):
 
 def test_row_equals_a_direct_run_of_the_case(local_run, tiny_spec, tmp_path):
     """Independent path: build the torso, fit it and optimise with the public stage functions
-    (not the sweep's worker) and compare every metric."""
+    (not the sweep's worker), the leg-torso clearance against the scan's trunk field as
+    `brace-design optimise` does (the sweep's default), and compare every metric."""
     from brace_design.anchors.optimise import optimise_anchors
+    from brace_design.anchors.requirements import Requirements, scan_trunk_distance
     from brace_design.model import TaskSpace
 
     t = load_results(local_run[0])
     row = next(r for r in t.to_pylist() if r["status"] == "ok" and r["seed"] == 1)
-    rings = _direct_rings(tmp_path)
+    rings, scan = _direct_rings(tmp_path, with_scan=True)
+    req = Requirements(surface_distance=scan_trunk_distance(scan, rings))
     d = optimise_anchors(rings, "L16-50-150", task=TaskSpace(scale=0.3), seed=1, budget=0.02,
-                         threads=1, polish=False, suggest_actuators=False)
+                         threads=1, polish=False, suggest_actuators=False, requirements=req)
+    assert d.provenance["requirements"]["torso_model"]["kind"] == "scan signed-distance field"
     assert row["rings.upper.z_m"] == float(rings.upper.p_PR[2])
     n = 0
     for k, v in d.metrics.items():
@@ -191,40 +199,77 @@ def test_fit_failure_is_a_row_and_fitted_rings_are_reused(tmp_path, H):
 
 def test_torso_model_scan_passes_the_scan_distance_field(tmp_path, H, monkeypatch):
     """torso_model = 'scan' gives optimise_anchors the scan's trunk signed-distance field
-    (captured by a stand-in optimiser, so the test is cheap); a rings.json without a recorded
-    scan is a failed row naming the fix."""
-    pytest.importorskip("brace_design.scans.distance")
+    (captured by a stand-in optimiser, so the test is cheap), 'rings' none; a rings.json without a
+    recorded scan: 'auto' (the default) falls back to the ring surrogate and says why in the row,
+    an explicit 'scan' is a failed row naming the fix; a rings.json whose scan is found unchanged
+    gets the field of that scan (the same values as ``brace-design optimise`` builds)."""
+    import numpy as np
+
     import brace_design.anchors.optimise as opt
     from brace_design import model
+    from brace_design.anchors.requirements import scan_trunk_distance
     from brace_design.errors import DesignError
     from brace_design.examples import girl_158_rings
+    from brace_design.fitting import FitOptions, fit_scan_file
+    from brace_design.scans.distance import scan_in_patient_frame
     from brace_design.sweep import SweepSpec, run_case
+    from brace_design.sweep import worker
 
-    seen = {}
+    seen = []
 
     def fake(rings, actuator, **kw):
-        seen["req"] = kw["requirements"]
+        seen.append(kw["requirements"].surface_distance)
         raise DesignError("stand-in optimiser")
 
     monkeypatch.setattr(opt, "optimise_anchors", fake)
-    (tmp_path / "rings.json").write_text(model.to_json(girl_158_rings()))
-    spec = SweepSpec.from_toml(H.write_spec(tmp_path, H.SPEC.replace(
-        "task_scale = [0.3]", 'task_scale = [0.3]\ntorso_model = ["rings", "scan"]').replace(
-        "seeds = [0, 1]", "seeds = [0]").replace('"L16-50-150", "too-long"', '"L16-50-150"')
-        + '[patients.files]\nrings = ["rings.json"]\n'))
-    rows = {(c.inputs["patient_kind"], c.inputs["torso_model"]): run_case(c)["row"]
-            for c in spec.cases()}
-    assert len(rows) == 4
-    run_case(next(c for c in spec.cases() if c.inputs["torso_model"] == "scan"
-                  and c.inputs["patient_kind"] == "synthetic"))
-    field = seen["req"].surface_distance
-    assert field is not None and field.describe().startswith("trunk signed-distance field")
-    # it is the trunk: negative at the pelvic ring centre, positive 10 cm outside the ring
-    import numpy as np
-    assert field(np.zeros(3)) < -0.05 and field(np.array([0.3, 0.0, 0.0])) > 0.05
-    r = rows[("synthetic", "scan")]
-    assert r["error"] == "stand-in optimiser" and r["time_torso_s"] > 0
-    assert rows[("synthetic", "rings")]["time_torso_s"] < 0.05
-    r = rows[("rings", "scan")]
-    assert r["status"] == "failed" and r["error_type"] == "ScanError"
-    assert "records no scan file" in r["error"] and "torso_model = 'rings'" in r["error"]
+    worker._FIELD_CACHE.clear()
+    (tmp_path / "hand.json").write_text(model.to_json(girl_158_rings()))      # no scan recorded
+    fitted = tmp_path / "fitted"
+    fitted.mkdir()
+    torso = _direct_rings(fitted)             # writes fitted/torso.ply
+    rings = fit_scan_file(fitted / "torso.ply", FitOptions(up="z", front="y"))[0]
+    (fitted / "rings.json").write_text(model.to_json(rings))
+    assert torso.source["sha256"] == rings.source["sha256"]
+    base = H.SPEC.replace("seeds = [0, 1]", "seeds = [0]").replace('"L16-50-150", "too-long"',
+                                                                    '"L16-50-150"')
+    files = '[patients.files]\nrings = ["hand.json", "fitted/rings.json"]\n'
+
+    def spec_with(models):
+        text = base if models is None else base.replace(
+            "task_scale = [0.3]", f"task_scale = [0.3]\ntorso_model = {models}")
+        return SweepSpec.from_toml(H.write_spec(tmp_path, text + files))
+
+    rows = {}
+    for models in (None, '["rings", "scan"]'):
+        for c in spec_with(models).cases():
+            seen.clear()
+            r = run_case(c)["row"]
+            rows[(r["patient"], r["torso_model_requested"])] = (r, seen[0] if seen else None)
+    assert len(rows) == 9          # 3 patients x (auto, rings, scan)
+    for pat in ("synthetic F 15y 1580mm", "rings.json"):         # patients with a scan
+        (ra, fa), (rs, fs), (rr, fr) = (rows[(pat, m)] for m in ("auto", "scan", "rings"))
+        assert ra["torso_model"] == rs["torso_model"] == "scan" and rr["torso_model"] == "rings"
+        assert ra["case_id"] == rs["case_id"] != rr["case_id"]    # the model used makes the id
+        assert fr is None and fa is not None and fs is not None
+        assert fa.describe().startswith("trunk signed-distance field")
+        np.testing.assert_array_equal(fa.values, fs.values)
+        assert ra["error"] == "stand-in optimiser" and ra["time_torso_s"] >= 0
+        assert rr["time_torso_s"] < 0.05 and ra["torso_model_note"] == ""
+    # the synthetic field is the trunk: negative at the pelvic ring centre, positive 30 cm out
+    f = rows[("synthetic F 15y 1580mm", "auto")][1]
+    assert f(np.zeros(3)) < -0.05 and f(np.array([0.3, 0.0, 0.0])) > 0.04
+    # the fitted rings.json: the field of its recorded scan, as brace-design optimise builds it
+    want = scan_trunk_distance(scan_in_patient_frame(fitted / "torso.ply", rings.source), rings)
+    np.testing.assert_array_equal(rows[("rings.json", "auto")][1].values, want.values)
+    # the hand-made rings.json: auto -> rings, with the reason; explicit scan -> failed row
+    (ra, fa), (rs, fs) = rows[("hand.json", "auto")], rows[("hand.json", "scan")]
+    assert ra["torso_model"] == "rings" and fa is None and ra["error"] == "stand-in optimiser"
+    assert "records no scan file" in ra["torso_model_note"] and "ring surrogate" in ra["torso_model_note"]
+    assert ra["case_id"] == rows[("hand.json", "rings")][0]["case_id"]   # the same computation
+    assert rs["status"] == "failed" and rs["error_type"] == "ScanError" and fs is None
+    assert "records no scan file" in rs["error"] and "torso_model = 'auto' or 'rings'" in rs["error"]
+    assert "\n" not in rs["error"]
+    # a changed scan file: auto falls back and says so
+    (fitted / "torso.ply").write_bytes((fitted / "torso.ply").read_bytes() + b"\n")
+    c = next(c for c in spec_with(None).cases() if c.inputs["patient"] == "rings.json")
+    assert c.inputs["torso_model"] == "rings" and "has changed" in c.inputs["torso_model_note"]

@@ -116,6 +116,16 @@ def test_case_ids_depend_on_inputs_not_on_position(tmp_path, H):
     assert len(d_ids & ids_a) == 2  # the catalogue actuator's cases are unchanged
     # the id is the hash of the inputs: recomputing it gives the same value
     assert all(case_id(x.inputs, x.run) == x.case_id for x in a)
+    # the torso model is an input: "rings" and "scan" are other cases; the default ("auto") is
+    # the scan for a synthetic patient, so it is the same case as an explicit "scan"
+    assert {x.inputs["torso_model"] for x in a} == {"scan"}
+    ids = {}
+    for m in ("rings", "scan"):
+        t = SPEC.replace("task_scale = [0.3]", f'task_scale = [0.3]\ntorso_model = ["{m}"]')
+        ids[m] = {x.case_id for x in spec(t, tmp_path / m).cases()}
+    assert ids["scan"] == ids_a and ids["rings"].isdisjoint(ids_a)
+    both = SPEC.replace("task_scale = [0.3]", 'task_scale = [0.3]\ntorso_model = ["auto", "scan", "rings"]')
+    assert len(spec(both, tmp_path / "both").cases()) == 2 * len(a)   # auto = scan merged
 
 
 def test_file_inputs_are_hashed_by_content(tmp_path):
