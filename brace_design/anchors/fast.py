@@ -19,13 +19,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..kinematics.interference import segment_band_distance
 from ..kinematics.pose import pose_to_matrix
 from ..kinematics.taskspace import displaced_pose, sample_task_space
 from ..model import ActuatorSpec, RingSet, TaskSpace
-from .requirements import MODULE_RINGS, Requirements
+from .requirements import MODULE_RINGS, Requirements, bands_near
 
 #: Constraint names, in the order of the last axis of ``FastResult.margins``.
-CONSTRAINTS = ("stroke", "bend", "leg_leg", "torso", "force")
+CONSTRAINTS = ("stroke", "bend", "leg_leg", "torso", "force", "band")
 #: Normalisers turning each margin into a dimensionless number (m, rad, fraction of force limit).
 _LENGTH_NORM = 0.02
 
@@ -53,10 +54,10 @@ _PAIRS = np.array([(i, j) for i in range(6) for j in range(i + 1, 6)])
 
 @dataclass
 class FastResult:
-    """margins (P, N, 5): normalised margin of each constraint (min over legs) per pose, >= 0 ok;
+    """margins (P, N, 6): normalised margin of each constraint (min over legs) per pose, >= 0 ok;
     inv_kappa (P, N): 1/kappa(J_h); force_cap (P, N): weakest-direction pure-force capacity (N);
-    tau_max (P, N): largest |leg force| for the load (N); raw (P, N, 5) margins in SI units
-    (m, rad, m, m, N)."""
+    tau_max (P, N): largest |leg force| for the load (N); raw (P, N, 6) margins in SI units
+    (m, rad, m, m, N, m), in the order of :data:`CONSTRAINTS`."""
 
     margins: np.ndarray
     inv_kappa: np.ndarray
@@ -70,6 +71,7 @@ class ModuleProblem:
 
     n_dirs: random boundary directions added to the axis extremes and pairwise diagonals;
     t_grid: scales (0, 1] sampled on each ray; leg_points: points per leg for the torso check;
+    band_points: points per band crossing for the leg-band check;
     search_margin: extra margin (m; the same fraction 1 mm -> 1 deg of bend, 2 % of force) the
     normalised ``margins`` demand beyond the requirements (``raw`` excludes it).
     """
@@ -77,6 +79,7 @@ class ModuleProblem:
     def __init__(self, rings: RingSet, module: str, actuator: ActuatorSpec, task: TaskSpace,
                  wrench: np.ndarray, req: Requirements, trunk, stiffness: np.ndarray | None = None,
                  n_dirs: int = 16, t_grid: tuple[float, ...] = (1.0,), leg_points: int = 7,
+                 band_points: int = 7,
                  seed: int = 0, search_margin: float = 0.002, extra_rays: np.ndarray | None = None):
         self.module, self.act, self.req, self.trunk = module, actuator, req, trunk
         self.search_margin = float(search_margin)
@@ -103,6 +106,13 @@ class ModuleProblem:
         self.F_allow = actuator.max_force / 1.0                # divided by the safety factor below
         self.frac = np.linspace(0.0, 1.0, leg_points)
         self.trim = actuator.joint_extra / 2
+        self.band_points = band_points
+        # ring bands the legs could touch, as (R_lo_ring: lower ring frame -> ring frame,
+        # p: lower-ring-frame position of the ring origin, ring)
+        self.bands = []
+        for r in bands_near(rings, module, req.limits):
+            R = self.R_lo.T @ r.R_PR                         # ring axes in the lower ring frame
+            self.bands.append((R, self.R_lo.T @ (r.p_PR - self.p_lo), r))
 
     def with_safety(self, safety_factor: float) -> "ModuleProblem":
         self.F_allow = self.act.max_force / safety_factor
@@ -118,7 +128,7 @@ class ModuleProblem:
         l = self.p[None, :, None, :] + Rb - A[:, None]
         L = np.sqrt(np.einsum("...k,...k->...", l, l))
         u = l / L[..., None]
-        raw = np.empty((P, N, 5))
+        raw = np.empty((P, N, 6))
         # stroke (m)
         raw[..., 0] = np.minimum(L - act.L_min, act.L_max - L).min(-1) - req.stroke_margin
         # U-joint bend (rad): joint axes = leg directions at the home pose (ModuleGeometry default)
@@ -142,6 +152,14 @@ class ModuleProblem:
         pts_P = pts @ self.R_lo.T + self.p_lo
         dt = self.trunk(pts_P).min(axis=(0, -1))
         raw[..., 3] = dt - act.body_diameter / 2 - req.torso_margin
+        # leg-band (m): body surface to every ring band in reach (kinematics.interference)
+        rb = act.body_diameter / 2
+        band = np.full((P, N), np.inf)
+        for R, p, r in (self.bands if req.band_margin is not None else ()):
+            d = segment_band_distance((P1 - p) @ R, (Q1 - p) @ R, r.a, r.b, r.thickness,
+                                      r.band_width, reach=rb + 0.02, n_points=self.band_points)
+            band = np.minimum(band, d.min(-1))
+        raw[..., 5] = band - rb - (req.band_margin or 0.0)
         # force for the corrective load (N) and force capacity
         J = np.concatenate([u, np.cross(Rb, u)], axis=-1)                       # (P, N, 6, 6)
         JT = np.swapaxes(J, -1, -2)
@@ -174,6 +192,7 @@ class ModuleProblem:
         margins[..., 2] = (raw[..., 2] - sm) / _LENGTH_NORM
         margins[..., 3] = (raw[..., 3] - sm) / _LENGTH_NORM
         margins[..., 4] = np.maximum((raw[..., 4] - 0.02 * self.F_allow * sm / 0.001) / self.F_allow, -10.0)
+        margins[..., 5] = (raw[..., 5] - sm) / _LENGTH_NORM
         return FastResult(margins, ik, fcap, tau_max, raw)
 
     # ------------------------------------------------------------------------------------------
@@ -204,7 +223,10 @@ def objective_terms(prob: ModuleProblem, A: np.ndarray, B: np.ndarray) -> dict:
     ik = np.where(inside, r.inv_kappa, np.inf).min(1)
     gci = np.where(inside, r.inv_kappa, 0.0).sum(1) / inside.sum(1)
     fc = np.where(inside, r.force_cap, np.inf).min(1)
-    return {"scale": S, "worst_inv_kappa": ik, "gci": gci, "force_cap": fc}
+    # how far the task centre is from feasible: squared normalised violations summed over the
+    # constraints (smooth where the scale's min-of-margins has kinks; the feasibility phase)
+    viol = (np.minimum(r.margins[:, 0, :], 0.0) ** 2).sum(-1)
+    return {"scale": S, "worst_inv_kappa": ik, "gci": gci, "force_cap": fc, "violation": viol}
 
 
 def evaluate_chunked(fn, n: int, chunk: int, threads: int = 1) -> list:

@@ -35,14 +35,15 @@ from ..model import (ActuatorSpec, BraceDesign, CorrectiveLoad, ModuleGeometry, 
 from .baseline import symmetric_design
 from .fast import CONSTRAINTS, ModuleProblem, evaluate_chunked, objective_terms
 from .layout import Layout, LayoutOptions
-from .requirements import (MODULE_RINGS, Requirements, module_wrenches, torso_model_record,
-                           trunk_distance)
+from .requirements import (MODULE_RINGS, Requirements, bands_near, module_wrenches,
+                           torso_model_record, trunk_distance)
 from .verify import Verification, verify_module
 
 OBJECTIVES = ("lex", "gci", "force")
 #: Effort per unit budget: compass-start evaluations and polish evaluations (scaled by
 #: sqrt(budget)), DE generations (scaled by budget) and the DE population per dimension.
-SEARCH = {"start_evals": 9000, "de_generations": 12, "polish_evals": 3000, "popsize": 8}
+SEARCH = {"start_evals": 9000, "n_starts": 3, "de_generations": 4, "polish_evals": 4500,
+          "popsize": 8}
 LAMBDA = 0.02
 _SECOND = {"lex": "worst_inv_kappa", "gci": "gci", "force": "force_cap"}
 MODULES = ("lower", "upper")
@@ -84,6 +85,20 @@ class SearchProblem:
             out[m] = t
         self.n_evals += len(X)
         return out
+
+    def violation(self, X: np.ndarray) -> np.ndarray:
+        """(P, D) -> (P,) sum of squared normalised constraint violations at the task centres
+        (both modules) and of the mount spacing; 0 when both centres are feasible."""
+        X = np.atleast_2d(X)
+        dec = self.layout.decode(X)
+        tot = np.minimum(self.layout.spacing_margin(dec) / 0.02, 0.0) ** 2
+        for m, prob in self.probs.items():
+            A, B = dec.anchors[m]
+            parts = evaluate_chunked(lambda s: objective_terms(prob, A[s], B[s]), len(X), self.chunk,
+                                     self.threads)
+            tot = tot + np.concatenate([p_["violation"] for p_ in parts])
+        self.n_evals += len(X)
+        return tot
 
     def value(self, X: np.ndarray) -> np.ndarray:
         """(P, D) -> (P,) objective to *minimise* (minus the summed module values)."""
@@ -168,8 +183,8 @@ def _failing(design: BraceDesign, m: str, q: np.ndarray, req: Requirements,
     trunk = req.surface_distance or trunk_distance(rings)
     w = module_wrenches(rings, load)
     ch = check_poses(design.module(m), q, req, trunk, w[m], load.safety_factor, load.stiffness,
-                     rings[MODULE_RINGS[m][0]].T_PR)
-    tol = np.array([1.0, 1.0, 1.0, 1.0, 0.0])  # normalise: m, rad, m, m as is; force / F_allow
+                     rings[MODULE_RINGS[m][0]].T_PR, bands=bands_near(rings, m, req.limits))
+    tol = np.array([1.0, 1.0, 1.0, 1.0, 0.0, 1.0])  # normalise: m, rad, m, m, m as is; force / F_allow
     worst = (ch.margins / np.where(tol > 0, 1.0, design.module(m).actuator.max_force)).min(1)
     idx = np.flatnonzero(worst < 0)
     idx = idx[np.argsort(worst[idx])][:n_max]
@@ -208,6 +223,7 @@ def module_metrics(geom: ModuleGeometry, v: Verification, safety_factor: float) 
         f"{m}.max_bend_rad": float(ch.bend.max()),
         f"{m}.min_leg_leg_margin_m": v.worst["leg_leg"][0],
         f"{m}.min_torso_margin_m": v.worst["torso"][0],
+        f"{m}.min_band_clearance_m": float(ch.band.min()) if ch.band is not None else float("inf"),
         f"{m}.leg_length_min_m": float(L.min()),
         f"{m}.leg_length_max_m": float(L.max()),
         f"{m}.stroke_used_m": float((L.max(0) - L.min(0)).max()),
@@ -216,10 +232,10 @@ def module_metrics(geom: ModuleGeometry, v: Verification, safety_factor: float) 
 
 
 def diagnose(geom: ModuleGeometry, task: TaskSpace, req: Requirements, trunk, wrench, load,
-             T_lower_P) -> list[str]:
+             T_lower_P, bands=()) -> list[str]:
     """Why a module misses scale 1: each failing requirement at scale 1, by how much, where."""
     v1 = verify_module(geom, task, req, trunk, wrench, load.safety_factor, 1.0, load.stiffness,
-                       T_lower_P, bisect=False)
+                       T_lower_P, bisect=False, bands=bands)
     act = geom.actuator
     ch, q = v1.checks, v1.q
     out = []
@@ -255,6 +271,9 @@ def diagnose(geom: ModuleGeometry, task: TaskSpace, req: Requirements, trunk, wr
         elif name == "torso":
             out.append(f"{geom.name} module: an actuator comes {-worst * 1e3:.1f} mm closer to the "
                        f"trunk than the {req.torso_margin * 1e3:.0f} mm margin at {where}")
+        elif name == "band":
+            out.append(f"{geom.name} module: an actuator comes {-worst * 1e3:.1f} mm closer to a ring "
+                       f"band than the {req.band_margin * 1e3:.0f} mm margin at {where}")
         elif name == "force":
             lim = act.max_force / load.safety_factor
             out.append(f"{geom.name} module: leg force {lim - worst:.0f} N for the corrective load "
@@ -294,11 +313,11 @@ def build_design(rings: RingSet, layout: Layout, x: np.ndarray, actuators: dict,
                        task_lower=tasks["lower"], task_upper=tasks["upper"], load=load)
 
 
-def baseline_for(rings: RingSet, actuators: dict, tasks: dict, load: CorrectiveLoad,
-                 req: Requirements, objective: str = "lex", seed: int = 0) -> tuple[BraceDesign, dict]:
-    """The classic symmetric 6-6 layout (``symmetric_design``) with its pair separation and the
-    joint heights chosen by grid search for the same objective, within the same mount limits;
-    standoff 12 mm. Returns the design and the chosen parameters."""
+def _baseline_grid(rings: RingSet, actuators: dict, tasks: dict, load: CorrectiveLoad,
+                   req: Requirements, objective: str = "lex", seed: int = 0):
+    """The classic symmetric 6-6 layouts of the baseline grid (pair separation 4-56 deg x joint
+    heights, standoff 12 mm) and their fast-path objective values: (candidates, designs, values),
+    candidates as (separation, dz_pelvic, dz_mid_lower, dz_mid_upper, dz_upper) (rad, m)."""
     lim = req.limits
     trunk = req.surface_distance or trunk_distance(rings)
     w = module_wrenches(rings, load)
@@ -309,7 +328,11 @@ def baseline_for(rings: RingSet, actuators: dict, tasks: dict, load: CorrectiveL
     Hu = rings.upper.band_width / 2 + lim.dz_reach
     seps = np.deg2rad(np.arange(4.0, 57.0, 4.0))
     stand = float(np.clip(0.012, lim.standoff_min, lim.standoff_max))
-    cands = [(sep, dzp, dzml, dzmu, dzu) for dzp in (0.0, -Hp) for dzu in (0.0, Hu)
+    # joint heights: mid-band, the band edge facing the other ring (the actuator body then
+    # clears its own band), or beyond the band as far as the mount reaches
+    cands = [(sep, dzp, dzml, dzmu, dzu)
+             for dzp in (rings.pelvic.band_width / 2, 0.0, -Hp)
+             for dzu in (-rings.upper.band_width / 2, 0.0, Hu)
              for dzml, dzmu in ((-rings.mid.band_width / 2, rings.mid.band_width / 2),
                                 (0.0, lim.joint_gap), (Hm - lim.joint_gap, Hm),
                                 (-Hm, -Hm + lim.joint_gap))
@@ -325,15 +348,50 @@ def baseline_for(rings: RingSet, actuators: dict, tasks: dict, load: CorrectiveL
         sec = t[_SECOND[objective]] / (actuators[m].max_force if objective == "force" else 1.0)
         S = np.minimum(t["scale"], 1.0)
         vals += np.where(S > 0, S + LAMBDA * (sec + (S >= 1.0)), S)
-    best = (float(vals.max()), cands[int(np.argmax(vals))])
-    sep, dzp, dzml, dzmu, dzu = best[1]
+    return cands, designs, vals
+
+
+def _finish_baseline(rings, actuators, tasks, load, req, cand) -> BraceDesign:
+    sep, dzp, dzml, dzmu, dzu = cand
+    stand = float(np.clip(0.012, req.limits.standoff_min, req.limits.standoff_max))
     d = symmetric_design(rings, actuators["lower"], separation=float(sep), standoff=stand,
                          task=tasks["lower"], load=load, dz_pelvic=dzp, dz_mid_lower=dzml,
                          dz_mid_upper=dzmu, dz_upper=dzu, bend_limit=req.bend_limit)
     if actuators["upper"] is not actuators["lower"]:
         d = dataclasses.replace(d, upper=dataclasses.replace(d.upper, actuator=actuators["upper"]))
-    d = dataclasses.replace(d, task_upper=tasks["upper"])
-    return d, {"separation_deg": float(np.rad2deg(sep)), "dz_mm": [dzp * 1e3, dzml * 1e3, dzmu * 1e3, dzu * 1e3]}
+    return dataclasses.replace(d, task_upper=tasks["upper"])
+
+
+def baseline_for(rings: RingSet, actuators: dict, tasks: dict, load: CorrectiveLoad,
+                 req: Requirements, objective: str = "lex", seed: int = 0) -> tuple[BraceDesign, dict]:
+    """The classic symmetric 6-6 layout (``symmetric_design``) with its pair separation and the
+    joint heights chosen by grid search for the same objective, within the same mount limits;
+    standoff 12 mm. Returns the design and the chosen parameters."""
+    d, params, _ = baseline_and_starts(rings, actuators, tasks, load, req, objective, seed, 1)
+    return d, params
+
+
+def baseline_and_starts(rings: RingSet, actuators: dict, tasks: dict, load: CorrectiveLoad,
+                        req: Requirements, objective: str = "lex", seed: int = 0,
+                        n_starts: int = 1) -> tuple[BraceDesign, dict, list]:
+    """:func:`baseline_for` plus the ``n_starts`` best grid layouts of distinct joint-height
+    families (the first is the baseline itself), as starts for the search."""
+    cands, designs, vals = _baseline_grid(rings, actuators, tasks, load, req, objective, seed)
+    order = np.argsort(-vals, kind="stable")
+    best = cands[int(order[0])]
+    starts, families = [], set()
+    for k in order:
+        fam = cands[k][1:]
+        if fam in families:
+            continue
+        families.add(fam)
+        starts.append(_finish_baseline(rings, actuators, tasks, load, req, cands[k]))
+        if len(starts) >= n_starts:
+            break
+    sep, dzp, dzml, dzmu, dzu = best
+    params = {"separation_deg": float(np.rad2deg(sep)),
+              "dz_mm": [dzp * 1e3, dzml * 1e3, dzmu * 1e3, dzu * 1e3]}
+    return starts[0], params, starts
 
 
 def _encode_design(layout: Layout, d: BraceDesign) -> np.ndarray | None:
@@ -381,22 +439,37 @@ def _encode_design(layout: Layout, d: BraceDesign) -> np.ndarray | None:
 
 
 def _compass(fn, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_evals: int,
-             step0: float = 0.05, step_min: float = 1e-3) -> tuple[np.ndarray, float, int]:
-    """Vectorised compass search: all 2D axis moves evaluated at once, accept the best, halve the
-    step when none improves. Steps are fractions of each bound range."""
+             step0: float = 0.05, step_min: float = 1e-3,
+             stop_at: float = -np.inf) -> tuple[np.ndarray, float, int]:
+    """Vectorised compass (pattern) search: all 2D axis moves are evaluated at once; if some
+    improve, the combined move along every improving axis (its better sign), at one and two
+    steps, is evaluated too and the best of all is accepted; the step halves when nothing
+    improves. Steps are fractions of each bound range. The combined move is what makes it fast
+    here: the layout's parameters are nearly separable (one mount's angle, standoff and heights
+    mostly move its own legs' margins), and on the example it reaches the plain best-axis
+    search's value in a third of the evaluations."""
     x, f = x0.copy(), float(fn(x0[None])[0])
     step, evals = step0, 1
     D = len(x)
-    E = np.concatenate([np.eye(D), -np.eye(D)]) * (hi - lo)
-    while evals < max_evals and step >= step_min:
+    span = hi - lo
+    E = np.concatenate([np.eye(D), -np.eye(D)]) * span
+    while evals < max_evals and step >= step_min and f > stop_at:
         cand = np.clip(x + step * E, lo, hi)
         fc = fn(cand)
         evals += len(cand)
-        k = int(np.argmin(fc))
-        if fc[k] < f - 1e-12:
-            x, f = cand[k], float(fc[k])
-        else:
+        gain = f - fc                                   # (2D,) > 0 improves
+        if not (gain > 1e-12).any():
             step /= 2
+            continue
+        up, down = gain[:D], gain[D:]
+        sign = np.where((up > 1e-12) & (up >= down), 1.0, np.where(down > 1e-12, -1.0, 0.0))
+        comb = np.clip(x + np.outer([1.0, 2.0], step * sign * span), lo, hi)
+        fcomb = fn(comb)
+        evals += 2
+        allx = np.concatenate([cand, comb])
+        allf = np.concatenate([fc, fcomb])
+        k = int(np.argmin(allf))
+        x, f = allx[k], float(allf[k])
     return x, f, evals
 
 
@@ -427,19 +500,36 @@ def _run_search(rings, layout, actuators, tasks, load, req, objective, seed, bud
     lo, hi = layout.lower_bounds, layout.upper_bounds
     n_pop = popsize * D
     init = lo + (hi - lo) * qmc_sobol(D, n_pop, seed)
-    # Local start: feasible layouts are thin slivers on short trunks (legs wrap the trunk, the
+    # Local starts: feasible layouts are thin slivers on short trunks (legs wrap the trunk, the
     # torso clearance and the stroke pull opposite ways); random DE populations rarely find them.
-    # A compass search from the tuned baseline (or the best Sobol point) finds one, and the DE
-    # population is spread around it (3/4) and over the whole box (1/4).
-    if x0 is None:
-        x0 = init[int(np.argmin(prob.value(init)))]
+    # Compass searches from the best baseline layouts of distinct joint-height families (or the
+    # best Sobol point) find some, and the DE population is spread around them (3/4) and over
+    # the whole box (1/4).
+    starts = [np.asarray(x, float) for x in (x0 or []) if x is not None]
+    if not starts:
+        starts = [init[int(np.argmin(prob.value(init)))]]
     if progress is not None:
         progress("start", 0, maxiter, float("nan"))
-    xs, fs, ev0 = _compass(prob.value, x0, lo, hi, max_evals=int(SEARCH["start_evals"] * budget ** 0.5), step0=0.1)
-    history.append((0, prob.n_evals, fs, time.perf_counter() - t0))
+    per_start = int(SEARCH["start_evals"] * budget ** 0.5 / len(starts))
+    found = []
+    feas_evals = 0
+    for x_start in starts:
+        if prob.violation(x_start[None])[0] > 0:
+            # feasibility first: the scale of an infeasible centre is its worst margin, a
+            # min over constraints whose kinks stall the search; the summed squared violations
+            # pull every failing constraint at once
+            x_start, _, ev = _compass(prob.violation, x_start, lo, hi, max_evals=per_start // 2,
+                                      step0=0.1, stop_at=0.0)
+            feas_evals += ev
+        xs, fs, _ = _compass(prob.value, x_start, lo, hi, max_evals=per_start, step0=0.1)
+        found.append((fs, xs))
+    found.sort(key=lambda t: t[0])
+    history.append((0, prob.n_evals, found[0][0], time.perf_counter() - t0))
     k = (3 * n_pop) // 4
-    init[:k] = np.clip(xs + rng.normal(0.0, 0.01, (k, D)) * (hi - lo), lo, hi)
-    init[0] = xs
+    for j in range(k):
+        init[j] = np.clip(found[j % len(found)][1] + rng.normal(0.0, 0.01, D) * (hi - lo), lo, hi)
+    for j, (_, xs) in enumerate(found):
+        init[j] = xs
     res = differential_evolution(fn, layout.bounds, vectorized=True, updating="deferred",
                                  maxiter=maxiter, tol=0.0, atol=0.0,
                                  mutation=(0.3, 0.8), recombination=0.2, init=init,
@@ -518,8 +608,9 @@ def optimise_anchors(rings: RingSet, actuator: ActuatorSpec | str | None = None,
     base_design, base_params = (None, None)
     x0 = None
     if baseline:
-        base_design, base_params = baseline_for(rings, actuators, tasks, load, req, objective, seed)
-        x0 = _encode_design(lay, base_design)
+        base_design, base_params, base_starts = baseline_and_starts(
+            rings, actuators, tasks, load, req, objective, seed, SEARCH["n_starts"])
+        x0 = [_encode_design(lay, d) for d in base_starts]
     x, res, history, polish_info, fine = _run_search(rings, lay, actuators, tasks, load, req,
                                                      objective, seed, budget, threads, progress, x0,
                                                      polish)
@@ -588,6 +679,19 @@ def optimise_anchors(rings: RingSet, actuator: ActuatorSpec | str | None = None,
             for k in ("scale", "worst_inv_kappa", "gci", "min_force_capacity_N"):
                 b = metrics[f"baseline.{m}.{k}"]
                 metrics[f"ratio.{m}.{k}"] = metrics[f"{m}.{k}"] / b if b > 0 else float("inf")
+            # the issue's "at equal scale" comparison: the optimum's worst 1/kappa over the task
+            # space at the baseline's verified scale (at scale 0, the centre pose), and whether
+            # the baseline holds even that (a scale-0 baseline may violate a constraint at the
+            # centre itself)
+            rb = base_reports[m]
+            s_b = rb.verification.scale
+            ch = _checks_at_scale(design, m, req, load, s_b)
+            k_opt = float(ch.inv_kappa.min())
+            metrics[f"{m}.worst_inv_kappa_at_baseline_scale"] = k_opt
+            metrics[f"baseline.{m}.feasible_at_its_scale"] = float(
+                not (rb.verification.checks.margins < 0).any())
+            kb = metrics[f"baseline.{m}.worst_inv_kappa"]
+            metrics[f"ratio.{m}.worst_inv_kappa_at_equal_scale"] = k_opt / kb if kb > 0 else float("inf")
     metrics["optimise_time_s"] = time.perf_counter() - t_start
     provenance = {
         "stage": "anchors.optimise_anchors",
@@ -596,6 +700,7 @@ def optimise_anchors(rings: RingSet, actuator: ActuatorSpec | str | None = None,
         "layout": dataclasses.asdict(lay_opt),
         "requirements": {"stroke_margin_m": req.stroke_margin, "bend_limit_rad": req.bend_limit,
                          "leg_margin_m": req.leg_margin, "torso_margin_m": req.torso_margin,
+                         "band_margin_m": req.band_margin,
                          "keepouts": [dataclasses.asdict(k) for k in req.keepouts],
                          "limits": dataclasses.asdict(req.limits),
                          "torso_model": torso_model_record(req)},
@@ -609,6 +714,19 @@ def optimise_anchors(rings: RingSet, actuator: ActuatorSpec | str | None = None,
         "rings_source": rings.source,
     }
     return dataclasses.replace(design, metrics=metrics, seed=seed, provenance=provenance)
+
+
+def _checks_at_scale(design: BraceDesign, m: str, req: Requirements, load: CorrectiveLoad,
+                     scale: float):
+    """Per-pose checks (``verify.PoseChecks``) of module m on the verification's dense set
+    (the same seed) scaled to ``scale``."""
+    from .verify import check_poses
+    rings = design.rings
+    trunk = req.surface_distance or trunk_distance(rings)
+    w = module_wrenches(rings, load)
+    q = _claimed_poses(design.module(m), design.task(m), scale)
+    return check_poses(design.module(m), q, req, trunk, w[m], load.safety_factor, load.stiffness,
+                       rings[MODULE_RINGS[m][0]].T_PR, bands=bands_near(rings, m, req.limits))
 
 
 def _fast_scales(design: BraceDesign, req: Requirements, load: CorrectiveLoad, seed: int) -> dict:
@@ -645,11 +763,12 @@ def _verify_design(design: BraceDesign, req: Requirements, load: CorrectiveLoad,
     for m in MODULES:
         g = design.module(m)
         T_lo = rings[MODULE_RINGS[m][0]].T_PR
+        bands = bands_near(rings, m, req.limits)
         v = verify_module(g, design.task(m), req, trunk, w[m], load.safety_factor, claimed[m],
-                          load.stiffness, T_lo)
+                          load.stiffness, T_lo, bands=bands)
         rep = ModuleReport(m, v, module_metrics(g, v, load.safety_factor))
         if v.scale < 1.0:
-            rep.diagnosis = diagnose(g, design.task(m), req, trunk, w[m], load, T_lo)
+            rep.diagnosis = diagnose(g, design.task(m), req, trunk, w[m], load, T_lo, bands)
         out[m] = rep
     return out
 

@@ -97,6 +97,12 @@ class Requirements:
     bend_limit: largest U-joint bend between leg and joint axis, both ends (rad).
     leg_margin: leg-leg distance >= actuator body diameter + this (m).
     torso_margin: leg-torso clearance >= this (m).
+    band_margin: clearance between an actuator body and any ring's band >= this (m), or None
+        (default): the clearance is computed and reported but not enforced. The body model (a
+        cylinder of the circumscribed body diameter from the clevis, ``joint_extra / 2`` from
+        the joint centre) is too coarse near a leg's own joints, where the real actuator is the
+        narrow clevis or rod: enforced at 2 mm it leaves no feasible layout on the example's
+        short trunk (and halves the planted circles' reach). See docs/anchors.md.
     keepouts: arcs without mounts.
     limits: mount geometry bounds.
     surface_distance: optional torso signed-distance callable from a scan; None -> the trunk is
@@ -107,6 +113,7 @@ class Requirements:
     bend_limit: float = np.deg2rad(40.0)
     leg_margin: float = 0.003
     torso_margin: float = 0.005
+    band_margin: float | None = None
     keepouts: tuple[KeepOut, ...] = field(default_factory=default_keepouts)
     limits: MountLimits = field(default_factory=MountLimits)
     surface_distance: SurfaceDistance | None = None
@@ -114,8 +121,11 @@ class Requirements:
     def check(self) -> None:
         """Raise DesignError for a zero or negative margin or limit."""
         for name, unit, f in (("stroke_margin", "mm", 1e3), ("leg_margin", "mm", 1e3),
-                              ("torso_margin", "mm", 1e3), ("bend_limit", "deg", np.rad2deg(1.0))):
+                              ("torso_margin", "mm", 1e3), ("band_margin", "mm", 1e3),
+                              ("bend_limit", "deg", np.rad2deg(1.0))):
             v = getattr(self, name)
+            if v is None and name == "band_margin":
+                continue
             if not (np.isfinite(v) and v > 0):
                 raise DesignError(f"{name.replace('_', ' ')} must be > 0 {unit}, got {v * f:g} {unit}; "
                                   "a zero margin leaves no tolerance for printing and fitting")
@@ -149,6 +159,16 @@ def module_wrenches(rings: RingSet, load: CorrectiveLoad) -> dict[str, np.ndarra
         R = rings[MODULE_RINGS[name][0]].R_PR.T  # patient -> module lower ring frame
         out[name] = np.concatenate([R @ w[:3], R @ w[3:]])
     return out
+
+
+def bands_near(rings: RingSet, module: str, limits: "MountLimits", reach: float = 0.05) -> list:
+    """The rings whose band a leg of ``module`` could touch: every ring whose band's height range
+    comes within ``reach`` (m) of the module's joint height range (its two rings' levels
+    -+ band / 2 + dz_reach). On real trunks: the module's own two rings."""
+    lo, up = (rings[lvl] for lvl in MODULE_RINGS[module])
+    z0 = lo.p_PR[2] - lo.band_width / 2 - limits.dz_reach - reach
+    z1 = up.p_PR[2] + up.band_width / 2 + limits.dz_reach + reach
+    return [r for r in rings if r.p_PR[2] + r.band_width / 2 >= z0 and r.p_PR[2] - r.band_width / 2 <= z1]
 
 
 def trunk_distance(rings: RingSet) -> SurfaceDistance:

@@ -3,7 +3,7 @@
 Independent of the optimiser's fast path: every number comes from the kinematics engine
 (``kinematics.metrics.evaluate_module`` for stroke, 1/kappa(J_h), capacities and the force for
 the load; ``kinematics.interference`` for leg-leg distance, leg-torso clearance with 21 points per
-leg, U-joint bend), not from ``anchors.fast``.
+leg, U-joint bend, leg-band clearance with 13 points per band crossing), not from ``anchors.fast``.
 Reports per-constraint worst margins in SI units, the pose where each is worst, the largest
 verified scale (bisection on the dense set), and the metrics of the design at that scale.
 """
@@ -11,11 +11,13 @@ verified scale (bisection on the dense set), and the metrics of the design at th
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Sequence
 
 import numpy as np
 
 from ..kinematics.fk import characteristic_length as _engine_Lc
-from ..kinematics.interference import joint_bend_angles, leg_leg_distances, leg_torso_clearance
+from ..kinematics.interference import (joint_bend_angles, leg_band_clearance, leg_leg_distances,
+                                      leg_torso_clearance)
 from ..kinematics.metrics import evaluate_module
 from ..kinematics.stewart import inverse_jacobian_from_state, leg_state
 from ..kinematics.taskspace import dense_samples, displaced_pose
@@ -26,10 +28,11 @@ from .requirements import Requirements
 
 @dataclass
 class PoseChecks:
-    """Per-pose results for N poses: margins (N, 5) in SI (m, rad, m, m, N; >= 0 passes) in
+    """Per-pose results for N poses: margins (N, 6) in SI (m, rad, m, m, N, m; >= 0 passes) in
     the order of ``CONSTRAINTS``; L (N, 6) leg lengths (m); bend (N, 6) worst bend of each leg
     (rad); tau (N, 6) leg forces for the load (N); inv_kappa (N,); force_cap (N,) (N);
-    moment_cap (N,) (N m)."""
+    moment_cap (N,) (N m); band (N,) smallest actuator-body to ring-band clearance (m; inf
+    without bands), reported whether or not it is a constraint (``Requirements.band_margin``)."""
 
     margins: np.ndarray
     L: np.ndarray
@@ -38,6 +41,7 @@ class PoseChecks:
     inv_kappa: np.ndarray
     force_cap: np.ndarray
     moment_cap: np.ndarray
+    band: np.ndarray | None = None
 
 
 def characteristic_length(geom: ModuleGeometry) -> float:
@@ -47,11 +51,13 @@ def characteristic_length(geom: ModuleGeometry) -> float:
 
 def check_poses(geom: ModuleGeometry, q: np.ndarray, req: Requirements, trunk, wrench: np.ndarray,
                 safety_factor: float, stiffness: np.ndarray | None = None,
-                T_lower_P: np.ndarray | None = None, leg_points: int = 21) -> PoseChecks:
+                T_lower_P: np.ndarray | None = None, leg_points: int = 21,
+                bands: Sequence = ()) -> PoseChecks:
     """All constraints of one module at displacements q (N, 6) from its home pose, computed by
     the kinematics engine (``kinematics.metrics.evaluate_module``, ``kinematics.interference``).
     T_lower_P: (4, 4) pose of the module's lower ring in the patient frame (the torso surface
-    distance takes patient-frame points); None = identity. Constant load: |tau| is the same for
+    distance takes patient-frame points); None = identity. bands: the rings (``model.Ring``,
+    patient frame) whose bands the legs must clear (``requirements.bands_near``). Constant load: |tau| is the same for
     +w and -w; with stiffness both signs of the base load are checked."""
     act = geom.actuator
     q = np.asarray(q, float)
@@ -66,7 +72,7 @@ def check_poses(geom: ModuleGeometry, q: np.ndarray, req: Requirements, trunk, w
         m2 = evaluate_module(geom, q, wrench=lambda qq: -w0 + qq @ K.T, safety_factor=safety_factor)
         tau_max = np.maximum(mm.required_force, m2.required_force)
     N = len(q)
-    m = np.empty((N, 5))
+    m = np.empty((N, 6))
     m[:, 0] = mm.stroke_margin - req.stroke_margin
     bb, bp = joint_bend_angles(geom, T)
     bend = np.maximum(bb, bp)
@@ -76,10 +82,12 @@ def check_poses(geom: ModuleGeometry, q: np.ndarray, req: Requirements, trunk, w
     T_lo = np.eye(4) if T_lower_P is None else np.asarray(T_lower_P)
     m[:, 3] = leg_torso_clearance(geom, T, T_lo, dist, n_points=leg_points).min(1) - req.torso_margin
     m[:, 4] = act.max_force / safety_factor - tau_max
+    band = leg_band_clearance(geom, T, T_lo, bands).min(1) if len(bands) else np.full(N, np.inf)
+    m[:, 5] = band - req.band_margin if req.band_margin is not None else np.inf
     # leg forces for the base load (for reports): tau = J^-T w
     s = leg_state(geom.p_base, geom.p_platform, T)
     tau = np.linalg.pinv(np.swapaxes(inverse_jacobian_from_state(s), -1, -2)) @ w0
-    return PoseChecks(m, mm.L, bend, tau, mm.inv_cond, mm.force_capacity, mm.moment_capacity)
+    return PoseChecks(m, mm.L, bend, tau, mm.inv_cond, mm.force_capacity, mm.moment_capacity, band)
 
 
 @dataclass
@@ -105,13 +113,14 @@ class Verification:
 
 
 #: Tolerances under which a constraint counts as binding (SI: m, rad, m, m, fraction of force).
-BINDING_TOL = {"stroke": 0.001, "bend": np.deg2rad(1.0), "leg_leg": 0.001, "torso": 0.001, "force": 0.02}
+BINDING_TOL = {"stroke": 0.001, "bend": np.deg2rad(1.0), "leg_leg": 0.001, "torso": 0.001, "force": 0.02,
+               "band": 0.001}
 
 
 def verify_module(geom: ModuleGeometry, task: TaskSpace, req: Requirements, trunk, wrench,
                   safety_factor: float, claimed_scale: float = 1.0, stiffness=None,
                   T_lower_P: np.ndarray | None = None, seed: int = 1,
-                  bisect: bool = True, tol: float = 1.0 / 128) -> Verification:
+                  bisect: bool = True, tol: float = 1.0 / 128, bands: Sequence = ()) -> Verification:
     """Check the dense set (``kinematics.taskspace.dense_samples``) at ``claimed_scale`` and find
     the largest scale at which every dense pose passes."""
     unit = dense_samples(task.scaled(task.scale), seed=seed)
@@ -119,7 +128,8 @@ def verify_module(geom: ModuleGeometry, task: TaskSpace, req: Requirements, trun
 
     def at(sc):
         q = c + (unit - c) * sc
-        return q, check_poses(geom, q, req, trunk, wrench, safety_factor, stiffness, T_lower_P)
+        return q, check_poses(geom, q, req, trunk, wrench, safety_factor, stiffness, T_lower_P,
+                              bands=bands)
 
     def passes(sc) -> bool:
         return not (at(sc)[1].margins < 0).any()

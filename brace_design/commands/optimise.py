@@ -26,6 +26,7 @@ _ROWS = [  # (metric suffix, label, factor, format)
     ("max_bend_rad", "largest U-joint bend (deg)", float(np.rad2deg(1.0)), "{:.1f}"),
     ("min_leg_leg_margin_m", "leg-leg clearance left (mm)", 1e3, "{:.1f}"),
     ("min_torso_margin_m", "leg-torso clearance left (mm)", 1e3, "{:.1f}"),
+    ("min_band_clearance_m", "actuator to ring band clearance (mm)", 1e3, "{:.1f}"),
     ("leg_length_min_m", "shortest leg (mm)", 1e3, "{:.1f}"),
     ("leg_length_max_m", "longest leg (mm)", 1e3, "{:.1f}"),
 ]
@@ -49,6 +50,13 @@ def metrics_table(design) -> str:
             r = (f"{v / b:.2f}" if b is not None and not tiny and np.isfinite(v / b) else
                  ("inf" if tiny and key == "scale" and v > 0 else "-"))
             lines.append(f"{label:38s} {mod:6s} {vs:>9s} {bs:>9s} {r:>7s}")
+        k_eq = m.get(f"{mod}.worst_inv_kappa_at_baseline_scale")
+        if k_eq is not None:
+            kb = m[f"baseline.{mod}.worst_inv_kappa"]
+            feas = m.get(f"baseline.{mod}.feasible_at_its_scale", 1.0) > 0
+            lines.append(f"{'worst 1/kappa at the baseline scale':38s} {mod:6s} {k_eq:9.3f} {kb:9.3f} "
+                         f"{k_eq / kb if kb > 0 else float('inf'):7.2f}"
+                         + ("" if feas else "  (baseline violates a constraint even there)"))
     prov = design.provenance.get("modules", {})
     for mod in ("lower", "upper"):
         p = prov.get(mod, {})
@@ -156,6 +164,7 @@ def run_optimise(rings_path: Path, out: Path, *, actuator: Optional[str] = None,
                  objective: str = "lex", separate_mounts: bool = False, asymmetric: bool = False,
                  hole_pitch_mm: Optional[float] = None, stroke_margin_mm: float = 2.0,
                  leg_margin_mm: float = 3.0, torso_margin_mm: float = 5.0,
+                 band_margin_mm: Optional[float] = None,
                  bend_limit_deg: float = 40.0, no_keepouts: bool = False,
                  accept_partial: bool = False, suggest: bool = True, threads: int = 2,
                  scan: Optional[Path] = None, no_scan: bool = False,
@@ -174,7 +183,9 @@ def run_optimise(rings_path: Path, out: Path, *, actuator: Optional[str] = None,
     console = console or Console(highlight=False)
     rings = read_model(rings_path, model.RingSet)
     req = Requirements(stroke_margin=stroke_margin_mm / 1e3, leg_margin=leg_margin_mm / 1e3,
-                       torso_margin=torso_margin_mm / 1e3, bend_limit=np.deg2rad(bend_limit_deg),
+                       torso_margin=torso_margin_mm / 1e3,
+                       band_margin=None if band_margin_mm is None else band_margin_mm / 1e3,
+                       bend_limit=np.deg2rad(bend_limit_deg),
                        **({"keepouts": ()} if no_keepouts else {}))
     field, note = torso_field(rings, rings_path, scan, no_scan, req.limits)
     if field is not None:
@@ -243,6 +254,9 @@ def register(app: typer.Typer) -> None:
         stroke_margin_mm: float = typer.Option(2.0, "--stroke-margin-mm"),
         leg_margin_mm: float = typer.Option(3.0, "--leg-margin-mm"),
         torso_margin_mm: float = typer.Option(5.0, "--torso-margin-mm"),
+        band_margin_mm: Optional[float] = typer.Option(None, "--band-margin-mm", help="Enforce "
+                                                       "this actuator-body to ring-band clearance "
+                                                       "(default: reported, not enforced)"),
         bend_limit_deg: float = typer.Option(40.0, "--bend-limit-deg"),
         no_keepouts: bool = typer.Option(False, "--no-keepouts", help="Drop the default arm and "
                                          "anterior-opening keep-outs"),
@@ -262,6 +276,7 @@ def register(app: typer.Typer) -> None:
                      budget=budget, objective=objective, separate_mounts=separate_mounts,
                      asymmetric=asymmetric, hole_pitch_mm=hole_pitch_mm,
                      stroke_margin_mm=stroke_margin_mm, leg_margin_mm=leg_margin_mm,
-                     torso_margin_mm=torso_margin_mm, bend_limit_deg=bend_limit_deg,
+                     torso_margin_mm=torso_margin_mm, band_margin_mm=band_margin_mm,
+                     bend_limit_deg=bend_limit_deg,
                      no_keepouts=no_keepouts, accept_partial=accept_partial,
                      suggest=not no_suggest, scan=scan, no_scan=no_scan, quiet=quiet)

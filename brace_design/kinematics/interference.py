@@ -6,6 +6,10 @@
   and are left out (default ``joint_extra / 2`` of the actuator at each end).
 * leg-torso: clearance of each leg's body to the torso through a caller-supplied signed-distance
   callable (the scans stage builds one from a mesh or an SDF grid; kinematics never imports scans).
+* leg-band: clearance of each leg's body to the rings' bands (elliptic annular cylinders: inner
+  ellipse a, b, radial ``thickness`` outwards, height ``band_width``), including the leg's own
+  rings: a body tilted into its ring's band, or a leg passing another ring, is a clash the
+  mounts cannot fix.
 * universal-joint bend: angle between each leg and its joint axis at both ends
   (``ModuleGeometry.axis_base`` / ``axis_platform``, in the ring frames; None -> the leg direction
   at the home pose), compared with ``bend_limit``.
@@ -27,7 +31,8 @@ from .pose import as_matrix
 from .stewart import leg_state
 
 __all__ = ["LEG_PAIRS", "segment_distance", "leg_segments", "leg_leg_distances",
-           "leg_torso_clearance", "joint_bend_angles", "InterferenceReport", "check_interference"]
+           "leg_torso_clearance", "segment_band_distance", "leg_band_clearance",
+           "joint_bend_angles", "InterferenceReport", "check_interference"]
 
 #: The 15 unordered leg pairs (i, j), i < j, in the order of the distance columns.
 LEG_PAIRS: tuple[tuple[int, int], ...] = tuple(itertools.combinations(range(6), 2))
@@ -102,6 +107,67 @@ def leg_torso_clearance(geometry: ModuleGeometry, T: np.ndarray, T_P_lower: np.n
     if not np.all(np.isfinite(d)):
         raise ValueError("surface_distance returned NaN or inf; check the torso surface")
     return d.min(axis=-1) - geometry.actuator.body_diameter / 2
+
+
+def _ellipse_signed_distance(x: np.ndarray, y: np.ndarray, a: float, b: float) -> np.ndarray:
+    """First-order signed distance (m, > 0 outside) of points (x, y) to the ellipse with semi-axes
+    a, b: ``F / |grad F|`` with ``F = sqrt((x/a)^2 + (y/b)^2) - 1`` (exact on circles; on an
+    ellipse the error is second order in distance / radius of curvature)."""
+    xa, yb = x / a, y / b
+    rho = np.sqrt(xa * xa + yb * yb) + 1e-12
+    g = np.sqrt((xa / a) ** 2 + (yb / b) ** 2) / rho
+    return (rho - 1.0) / g
+
+
+def segment_band_distance(S: np.ndarray, E: np.ndarray, a: float, b: float, thickness: float,
+                          band_width: float, reach: float, n_points: int = 7) -> np.ndarray:
+    """Distance (m) from segments S-E (..., 3), in the *ring* frame, to the ring's band: the solid
+    between the inner ellipse (a, b) and the outer one (a + thickness, b + thickness), for
+    ``|z| <= band_width / 2``. Returns (...); 0 where the segment enters the band.
+
+    Only the part of the segment within ``reach`` of the band's height range can be closer than
+    ``reach``; it is sampled at ``n_points`` points. Segments farther away get their vertical gap
+    (a lower bound, > reach). Radial distances are the first-order ellipse distance."""
+    S, E = np.asarray(S, float), np.asarray(E, float)
+    hw = band_width / 2
+    zS, dz = S[..., 2], E[..., 2] - S[..., 2]
+    flat = np.abs(dz) < 1e-12
+    ddz = np.where(flat, 1.0, dz)
+    s0 = np.where(flat, 0.0, (-(hw + reach) - zS) / ddz)
+    s1 = np.where(flat, 1.0, ((hw + reach) - zS) / ddz)
+    lo = np.clip(np.minimum(s0, s1), 0.0, 1.0)
+    hi = np.clip(np.maximum(s0, s1), 0.0, 1.0)
+    near = np.where(flat, np.abs(zS) <= hw + reach, hi > lo)
+    t = np.linspace(0.0, 1.0, n_points)
+    s = lo[..., None] + (hi - lo)[..., None] * t                         # (..., n)
+    P = S[..., None, :] + s[..., None] * (E - S)[..., None, :]            # (..., n, 3)
+    x, y, z = P[..., 0], P[..., 1], P[..., 2]
+    r_out = _ellipse_signed_distance(x, y, a + thickness, b + thickness)
+    r_in = _ellipse_signed_distance(x, y, a, b)
+    h = np.where(r_out > 0, r_out, np.where(r_in < 0, -r_in, 0.0))      # radial excess
+    v = np.maximum(np.abs(z) - hw, 0.0)                                   # vertical excess
+    d = np.sqrt(h * h + v * v).min(axis=-1)
+    gap = np.minimum(np.abs(zS), np.abs(E[..., 2])) - hw
+    return np.where(near, d, gap)
+
+
+def leg_band_clearance(geometry: ModuleGeometry, T: np.ndarray, T_P_lower: np.ndarray, rings,
+                       n_points: int = 13, trim: float | None = None) -> np.ndarray:
+    """(N, 6) smallest clearance (m) between each leg's body surface and the bands of ``rings``
+    (an iterable of ``model.Ring``, patient frame). T: module poses (N, 4, 4) or (N, 6);
+    T_P_lower: (4, 4) the module's lower ring frame in the patient frame."""
+    S, E = leg_segments(geometry, T, trim)
+    Tp = np.asarray(T_P_lower, float)
+    S_P = S @ Tp[:3, :3].T + Tp[:3, 3]
+    E_P = E @ Tp[:3, :3].T + Tp[:3, 3]
+    r = geometry.actuator.body_diameter / 2
+    out = np.full(S.shape[:-1], np.inf)
+    for ring in rings:
+        R, p = np.asarray(ring.R_PR), np.asarray(ring.p_PR)
+        d = segment_band_distance((S_P - p) @ R, (E_P - p) @ R, ring.a, ring.b, ring.thickness,
+                                  ring.band_width, reach=r + 0.02, n_points=n_points)
+        out = np.minimum(out, d - r)
+    return out
 
 
 def _home_axes(geometry: ModuleGeometry) -> tuple[np.ndarray, np.ndarray]:

@@ -6,7 +6,7 @@ from brace_design.actuators import get_actuator
 from brace_design.anchors.fast import ModuleProblem, segment_distance
 from brace_design.anchors.layout import Layout, LayoutOptions
 from brace_design.anchors.optimise import _encode_design, baseline_for, build_design
-from brace_design.anchors.requirements import (KeepOut, Requirements, module_wrenches,
+from brace_design.anchors.requirements import (KeepOut, Requirements, bands_near, module_wrenches,
                                                trunk_distance)
 from brace_design.anchors.verify import check_poses
 from brace_design.errors import DesignError
@@ -114,7 +114,7 @@ def test_wrenches_balance_three_point_load():
 
 
 def test_fast_path_agrees_with_the_kinematics_engine():
-    req = Requirements()
+    req = Requirements(band_margin=0.002)  # enforce the band check so both paths compute it
     lay = _layout()
     acts = {"lower": ACT, "upper": ACT}
     tasks = {"lower": TaskSpace(), "upper": TaskSpace()}
@@ -128,7 +128,8 @@ def test_fast_path_agrees_with_the_kinematics_engine():
     for x in X:
         d = build_design(RINGS, lay, x, acts, tasks, load, req)
         for m in ("lower", "upper"):
-            prob = ModuleProblem(RINGS, m, ACT, TaskSpace(), w[m], req, trunk, leg_points=21) \
+            prob = ModuleProblem(RINGS, m, ACT, TaskSpace(), w[m], req, trunk, leg_points=21,
+                                 band_points=13) \
                 .with_safety(load.safety_factor)
             A, B = lay.decode(x[None]).anchors[m]
             r = prob.evaluate(A, B)
@@ -137,12 +138,17 @@ def test_fast_path_agrees_with_the_kinematics_engine():
             assert np.allclose(np.sort(leg_lengths(g.p_base, g.p_platform, g.T_home)),
                                np.sort(leg_lengths(A[0], B[0], g.T_home)))
             ch = check_poses(g, prob.q, req, trunk, w[m], load.safety_factor,
-                             T_lower_P=RINGS[{"lower": "pelvic", "upper": "mid"}[m]].T_PR)
+                             T_lower_P=RINGS[{"lower": "pelvic", "upper": "mid"}[m]].T_PR,
+                             bands=bands_near(RINGS, m, req.limits))
             # stroke, bend, leg-leg, force: same formulas, so equal to rounding
             for k in (0, 1, 2, 4):
                 assert np.allclose(r.raw[0, :, k], ch.margins[:, k], rtol=1e-6, atol=1e-7), k
             # torso: same points (21 per leg) -> equal
             assert np.allclose(r.raw[0, :, 3], ch.margins[:, 3], atol=1e-9)
+            # leg-band: same kernel on the same 13 points per crossing, but the engine's own
+            # leg segments and frames -> equal to rounding
+            assert np.allclose(r.raw[0, :, 5], ch.margins[:, 5], atol=1e-9)
+            assert np.isfinite(ch.margins[:, 5]).all()
             assert np.allclose(r.inv_kappa[0], ch.inv_kappa, atol=1e-8)
             assert np.allclose(r.force_cap[0], ch.force_cap, rtol=1e-6)
 

@@ -79,7 +79,7 @@ def test_optimum_satisfies_every_constraint_on_a_fresh_dense_set(planted):
                          T_lower_P=rings[{"lower": "pelvic", "upper": "mid"}[m]].T_PR)
         # verification is sample-based (2 633 poses); between samples a constraint may dip by
         # a fraction of a millimetre: stroke/leg/torso 0.3 mm, bend 0.2 deg, force 0.5 N
-        tol = np.array([3e-4, np.deg2rad(0.2), 3e-4, 3e-4, 0.5])
+        tol = np.array([3e-4, np.deg2rad(0.2), 3e-4, 3e-4, 0.5, 3e-4])  # last: band (not enforced: inf)
         assert (ch.margins >= -tol).all(), ch.margins.min(0)
     # mounts carry exactly the modules' joints
     for mt in planted.mounts:
