@@ -246,9 +246,13 @@ class TorsoCheck:
 
 
 def design_torso_model(design: BraceDesign) -> dict:
-    """The design's record of the torso its leg-torso clearance was checked against ({} if none)."""
+    """The design's record of the torso its leg-torso clearance was checked against ({} if none;
+    designs written before the record was a dict hold a string, e.g. "ring ellipses minus
+    clearance, interpolated", returned as ``{"kind": that string}``)."""
     req = (design.provenance or {}).get("requirements") or {}
     rec = req.get("torso_model")
+    if isinstance(rec, str):
+        return {"kind": rec}
     return dict(rec) if isinstance(rec, dict) else {}
 
 

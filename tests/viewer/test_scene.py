@@ -337,6 +337,9 @@ def test_the_torso_the_design_was_checked_against_is_used(design):
         assert sum("ring surrogate (< 12 mm)" in v for v in sc.home.violations) == len(bad)
         text = readout_markdown(sc.home, d, torso=sc.torso)
         assert "ring surrogate" in text and "required 12 mm" in text
+    # designs from before the record was a dict name the surrogate in a string
+    old = {"requirements": {"torso_model": "ring ellipses minus clearance, interpolated"}}
+    assert build_scene(dataclasses.replace(design, provenance=old), scan=_cylinder_scan()).torso.kind == "rings"
     rec = {"requirements": {"torso_model": {"kind": "scan signed-distance field", "file": "/x/girl.ply",
                                             "sha256": "0" * 64}}}
     sc = build_scene(dataclasses.replace(design, provenance=rec))
