@@ -1,12 +1,15 @@
 """Anchor optimisation benchmark: prints a table and writes benchmarks/results/anchors.txt.
 
-Run: ``python benchmarks/anchors.py [RINGS.json] [--repeats N] [--long-budget B]``.
-Rings: the given rings.json, else the fitted example (``brace-design fit scans/example_torso.ply``
-written to a temporary folder), else ``examples.girl_158_rings()``. For each repeat, both modules
-are optimised at budget 1 (seeds 0..N-1), timed on 2 threads; the verified objective (scale,
-worst-case 1/kappa per module) is compared with the tuned symmetric baseline (ratios) and with one
-run at 10x the budget (same seed 0). The machine is shared and noisy: figures are medians and the
-load average is printed.
+Run: ``python benchmarks/anchors.py [--repeats N] [--long-budget B] [--no-tall]``.
+Rings: the example scan fitted (``fitting.fit_scan_file(scans/example_torso.ply)``); the leg-torso
+clearance uses that scan's trunk distance field, as ``brace-design optimise`` does (the field's
+build time is printed separately). For each repeat, both modules are optimised at budget 1 (seeds
+0..N-1), timed on 2 threads; the verified objective (scale, worst-case 1/kappa per module) is
+compared with the tuned symmetric baseline (ratios; "at equal scale" = the optimum's worst 1/kappa
+over the task space at the baseline's verified scale) and with one run at 10x the budget (seed 0).
+A second case, a taller synthetic patient (1.75 m) where the baseline holds part of its task
+space, makes the equal-scale ratio meaningful (the example's baseline cannot hold its centre).
+The machine is shared and noisy: figures are medians and the load average is printed.
 """
 from __future__ import annotations
 
@@ -22,26 +25,20 @@ from pathlib import Path
 
 import numpy as np
 
-from brace_design import model
 from brace_design.anchors.optimise import LAMBDA, MODULES, optimise_anchors
-from brace_design.examples import girl_158_rings
+from brace_design.anchors.requirements import Requirements, scan_trunk_distance
+from brace_design.fitting.rings import fit_scan_file
 
 
 from _machine import cpu_model  # noqa: E402  (benchmarks/ is on sys.path when run as a script)
 
 
-def load_rings(path: str | None):
-    if path:
-        return model.from_json(Path(path).read_text(), expect=model.RingSet), path
-    scan = Path(__file__).resolve().parents[1] / "scans" / "example_torso.ply"
-    if scan.exists():
-        out = Path(tempfile.mkdtemp(prefix="anchors_bench_")) / "fit"
-        r = subprocess.run([sys.executable, "-m", "brace_design", "fit", str(scan), "--out", str(out),
-                            "-q"], capture_output=True, text=True)
-        if r.returncode == 0 and (out / "rings.json").exists():
-            return model.from_json((out / "rings.json").read_text(), expect=model.RingSet), \
-                "scans/example_torso.ply (brace-design fit)"
-    return girl_158_rings(), "examples.girl_158_rings()"
+def fitted(scan_path: Path):
+    """(rings, requirements with the scan's trunk field, field build time s) for a scan file."""
+    rings, rep = fit_scan_file(scan_path)
+    t = time.perf_counter()
+    field = scan_trunk_distance(rep.scan, rings)
+    return rings, Requirements(surface_distance=field), time.perf_counter() - t
 
 
 def objective(d, prefix=""):
@@ -56,23 +53,23 @@ def objective(d, prefix=""):
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("rings", nargs="?")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--long-budget", type=float, default=10.0)
     ap.add_argument("--actuator", default="L16-50-150")
     ap.add_argument("--actuator-upper", default=None)
+    ap.add_argument("--no-tall", action="store_true", help="skip the taller second patient")
     a = ap.parse_args()
-    rings, src = load_rings(a.rings)
+    root = Path(__file__).resolve().parents[1]
+    rings, req, t_field = fitted(root / "scans" / "example_torso.ply")
+    kw = dict(actuator_upper=a.actuator_upper, requirements=req, threads=2, suggest_actuators=False)
     runs = []
     for rep in range(a.repeats):
         t = time.perf_counter()
-        d = optimise_anchors(rings, a.actuator, actuator_upper=a.actuator_upper, seed=rep,
-                             budget=1.0, threads=2, suggest_actuators=False)
+        d = optimise_anchors(rings, a.actuator, seed=rep, budget=1.0, **kw)
         runs.append((time.perf_counter() - t, d))
         print(f"repeat {rep}: {runs[-1][0]:.1f} s, objective {objective(d):.4f}", flush=True)
     t = time.perf_counter()
-    dl = optimise_anchors(rings, a.actuator, actuator_upper=a.actuator_upper, seed=0,
-                          budget=a.long_budget, threads=2, suggest_actuators=False)
+    dl = optimise_anchors(rings, a.actuator, seed=0, budget=a.long_budget, **kw)
     t_long = time.perf_counter() - t
     times = np.array([r[0] for r in runs])
     objs = np.array([objective(r[1]) for r in runs])
@@ -81,35 +78,94 @@ def main() -> None:
         f"anchors benchmark  {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M UTC}",
         f"machine: nproc={os.cpu_count()}, CPU {cpu_model()}, load average "
         f"{' '.join(f'{x:.1f}' for x in os.getloadavg())} (shared and noisy: medians)",
-        f"rings: {src}; actuators lower {a.actuator}, upper {a.actuator_upper or a.actuator}; "
-        f"budget 1, {a.repeats} seeds; long run budget {a.long_budget:g} (seed 0)",
+        f"rings: scans/example_torso.ply fitted; leg-torso clearance against the scan's trunk "
+        f"field (built in {t_field:.1f} s, not in the times below); actuators lower {a.actuator}, "
+        f"upper {a.actuator_upper or a.actuator}; budget 1, {a.repeats} seeds; long run budget "
+        f"{a.long_budget:g} (seed 0)",
         "",
         f"time to optimise both modules (s): median {np.median(times):.1f} "
         f"(min {times.min():.1f}, max {times.max():.1f}); long run {t_long:.1f} s",
         f"objective (sum over modules of scale + {LAMBDA} (1/kappa + [scale=1])): median "
-        f"{np.median(objs):.4f}; long run {objective(dl):.4f}; median / long = "
-        f"{np.median(objs) / objective(dl):.3f}",
+        f"{np.median(objs):.4f} (seeds {', '.join(f'{o:.4f}' for o in objs)}); long run "
+        f"{objective(dl):.4f}; median / long = {np.median(objs) / objective(dl):.3f}",
         "",
-        f"{'module':7s} {'metric':22s} {'optimum (median seed)':>22s} {'baseline':>9s} {'ratio':>7s} "
-        f"{'long run':>9s}",
     ]
-    for m in MODULES:
-        for k, label in (("scale", "scale"), ("worst_inv_kappa", "worst 1/kappa(J_h)"),
-                         ("gci", "GCI"), ("min_force_capacity_N", "force capacity (N)")):
-            v = med.metrics[f"{m}.{k}"]
-            b = med.metrics[f"baseline.{m}.{k}"]
-            r = f"{v / b:.2f}" if b > 0 else ("inf" if v > 0 else "-")
-            lines.append(f"{m:7s} {label:22s} {v:22.3f} {b:9.3f} {r:>7s} {dl.metrics[f'{m}.{k}']:9.3f}")
+    lines += table(med, dl)
+    lines += equal_scale(rings, req, a, med)
     for m in MODULES:
         key = f"{m}.scale"
         scales = ", ".join(f"{r[1].metrics[key]:.3f}" for r in runs)
         lines.append(f"{m} binding: {', '.join(med.provenance['modules'][m]['binding'])}; "
                      f"scales over seeds: {scales}")
+    if not a.no_tall:
+        import tempfile
+        from brace_design.scans.synthetic import anthropometric_params, make_torso
+        f = Path(tempfile.mkdtemp(prefix="anchors_bench_")) / "tall.ply"
+        make_torso(anthropometric_params(17, "M", stature=1.75, seed=7)).save(f, units="mm")
+        rings2, req2, _ = fitted(f)
+        t = time.perf_counter()
+        d2 = optimise_anchors(rings2, a.actuator, seed=0, budget=1.0, actuator_upper=a.actuator_upper,
+                              requirements=req2, threads=2, suggest_actuators=False)
+        t2 = time.perf_counter() - t
+        gaps = [1e3 * (rings2[u].p_PR[2] - rings2[lo].p_PR[2]) for lo, u in (("pelvic", "mid"), ("mid", "upper"))]
+        lines += ["", f"second case: synthetic 17 y male, 1.75 m (ring gaps {gaps[0]:.0f} / {gaps[1]:.0f} mm), "
+                  f"seed 0, budget 1: {t2:.1f} s, objective {objective(d2):.4f} vs baseline "
+                  f"{objective(d2, 'baseline.'):.4f}"]
+        lines += table(d2, None)
+        lines += equal_scale(rings2, req2, a, d2)
     text = "\n".join(lines)
     print(text)
     res = Path(__file__).resolve().parent / "results" / "anchors.txt"
     res.parent.mkdir(exist_ok=True)
     res.write_text(text + "\n")
+
+
+def equal_scale(rings, req, a, d) -> list[str]:
+    """The optimiser asked for the baseline's own reach: the task space scaled to the baseline's
+    verified scale per module (lex then maximises the worst 1/kappa over it), compared with the
+    baseline's worst 1/kappa there. Only modules whose baseline is feasible at a scale > 0."""
+    from brace_design.model import TaskSpace
+    ok = [m for m in MODULES if d.metrics[f"baseline.{m}.scale"] > 0
+          and d.metrics[f"baseline.{m}.feasible_at_its_scale"] > 0]
+    if not ok:
+        return ["equal-scale run: no module's baseline holds a task space of scale > 0; not "
+                "comparable"]
+    sc = {m: max(d.metrics[f"baseline.{m}.scale"], 0.02) for m in MODULES}
+    t = time.perf_counter()
+    de = optimise_anchors(rings, a.actuator, TaskSpace().scaled(sc["lower"]),
+                          task_upper=TaskSpace().scaled(sc["upper"]), seed=0, budget=1.0,
+                          actuator_upper=a.actuator_upper, requirements=req, threads=2,
+                          suggest_actuators=False)
+    dt = time.perf_counter() - t
+    out = [f"equal-scale run ({dt:.0f} s): task space scaled to the baseline's scale, lex objective"]
+    for m in ok:
+        v = de.metrics[f"{m}.worst_inv_kappa"]
+        b = d.metrics[f"baseline.{m}.worst_inv_kappa"]
+        out.append(f"  {m}: scale {sc[m]:.3f} reached {de.metrics[f'{m}.scale']:.3f} of it; worst "
+                   f"1/kappa {v:.3f} vs baseline {b:.3f} -> {v / b:.2f}x (target >= 1.5x)")
+    return out
+
+
+def table(d, dl) -> list[str]:
+    """Optimum vs baseline per module (and the long run), ratios, the equal-scale comparison."""
+    out = [f"{'module':7s} {'metric':34s} {'optimum':>9s} {'baseline':>9s} {'ratio':>7s} "
+           + (f"{'long run':>9s}" if dl is not None else "")]
+    for m in MODULES:
+        for k, label in (("scale", "scale"), ("worst_inv_kappa", "worst 1/kappa(J_h)"),
+                         ("gci", "GCI"), ("min_force_capacity_N", "force capacity (N)")):
+            v = d.metrics[f"{m}.{k}"]
+            b = d.metrics[f"baseline.{m}.{k}"]
+            r = f"{v / b:.2f}" if b > 0 else ("inf" if v > 0 else "-")
+            out.append(f"{m:7s} {label:34s} {v:9.3f} {b:9.3f} {r:>7s} "
+                       + (f"{dl.metrics[f'{m}.{k}']:9.3f}" if dl is not None else ""))
+        v = d.metrics[f"{m}.worst_inv_kappa_at_baseline_scale"]
+        b = d.metrics[f"baseline.{m}.worst_inv_kappa"]
+        feas = d.metrics[f"baseline.{m}.feasible_at_its_scale"] > 0
+        out.append(f"{m:7s} {'worst 1/kappa at baseline scale':34s} {v:9.3f} {b:9.3f} "
+                   f"{v / b if b > 0 else float('inf'):7.2f}  (baseline scale "
+                   f"{d.metrics[f'baseline.{m}.scale']:.3f}, "
+                   f"{'feasible there' if feas else 'violates a constraint even there'})")
+    return out
 
 
 if __name__ == "__main__":

@@ -181,6 +181,24 @@ def _checks(ctx: dict, res: PipelineResult) -> list[Check]:
                 detail += ("; catalogue actuators that reach 100%: " + ", ".join(sug) if sug
                            else "; no catalogue actuator reaches 100%")
             checks.append(Check(f"{m} module task space", bool(s >= 1.0), detail))
+            tm = design.metrics.get(f"{m}.min_torso_margin_m")
+            if tm is not None:
+                model_ = design.provenance.get("requirements", {}).get("torso_model", {})
+                against = ("the scan" if isinstance(model_, dict) and model_.get("sha256")
+                           else "the ring surrogate (no scan)")
+                req_mm = design.provenance.get("requirements", {}).get("torso_margin_m", 0.005) * 1e3
+                checks.append(Check(f"{m} module leg-torso clearance", bool(tm >= 0),
+                                    f"closest actuator body {req_mm + tm * 1e3:.1f} mm from the trunk "
+                                    f"(required {req_mm:.0f} mm), checked against {against} over "
+                                    "the reached task space"))
+            bc = design.metrics.get(f"{m}.min_band_clearance_m")
+            if bc is not None and np.isfinite(bc):
+                checks.append(Check(f"{m} module actuator-ring clearance", bool(bc >= 0),
+                                    f"closest actuator body {bc * 1e3:.1f} mm from a ring band "
+                                    f"(a {design.module(m).actuator.body_diameter * 1e3:.0f} mm "
+                                    "cylinder from the clevis: conservative near the "
+                                    "joints, where the real actuator is narrower; if negative, "
+                                    "check the printed kit)"))
             ik = design.metrics.get(f"{m}.worst_inv_kappa")
             if ik is not None:
                 checks.append(Check(f"{m} module conditioning", bool(ik > 0.02),

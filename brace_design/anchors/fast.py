@@ -229,11 +229,23 @@ def objective_terms(prob: ModuleProblem, A: np.ndarray, B: np.ndarray) -> dict:
     return {"scale": S, "worst_inv_kappa": ik, "gci": gci, "force_cap": fc, "violation": viol}
 
 
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+
+
 def evaluate_chunked(fn, n: int, chunk: int, threads: int = 1) -> list:
-    """Run ``fn(slice)`` over slices of range(n) of size ``chunk``, optionally on threads (numpy
-    releases the GIL in its kernels). Results in slice order."""
-    sl = [slice(i, min(i + chunk, n)) for i in range(0, n, chunk)]
+    """Run ``fn(slice)`` over slices of range(n) of at most ``chunk`` items, optionally on threads
+    (numpy releases the GIL in its kernels). The slices are balanced so every thread gets the
+    same number (a 60-candidate compass step on 2 threads is 2 slices of 30, not 24 + 24 + 12)
+    and the pool is kept between calls. Results in slice order."""
+    if threads > 1 and n > 1:
+        n_sl = threads * int(np.ceil(n / (threads * chunk)))
+        size = int(np.ceil(n / n_sl))
+    else:
+        size = chunk
+    sl = [slice(i, min(i + size, n)) for i in range(0, n, size)]
     if threads > 1 and len(sl) > 1:
-        with ThreadPoolExecutor(threads) as ex:
-            return list(ex.map(fn, sl))
+        pool = _POOLS.get(threads)
+        if pool is None:
+            pool = _POOLS[threads] = ThreadPoolExecutor(threads, thread_name_prefix="anchors")
+        return list(pool.map(fn, sl))
     return [fn(s) for s in sl]

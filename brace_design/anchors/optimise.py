@@ -42,7 +42,7 @@ from .verify import Verification, verify_module
 OBJECTIVES = ("lex", "gci", "force")
 #: Effort per unit budget: compass-start evaluations and polish evaluations (scaled by
 #: sqrt(budget)), DE generations (scaled by budget) and the DE population per dimension.
-SEARCH = {"start_evals": 9000, "n_starts": 3, "de_generations": 4, "polish_evals": 4500,
+SEARCH = {"start_evals": 6000, "n_starts": 3, "de_generations": 4, "polish_evals": 3000,
           "popsize": 8}
 LAMBDA = 0.02
 _SECOND = {"lex": "worst_inv_kappa", "gci": "gci", "force": "force_cap"}
@@ -59,7 +59,7 @@ class SearchProblem:
 
     def __init__(self, rings, layout: Layout, actuators: dict, tasks: dict, load: CorrectiveLoad,
                  req: Requirements, objective: str, n_dirs: int = 16, t_grid=(1.0,), seed: int = 0,
-                 threads: int = 1, chunk: int = 24, extra_rays: dict | None = None):
+                 threads: int = 1, chunk: int = 32, extra_rays: dict | None = None):
         self.layout, self.objective, self.threads, self.chunk = layout, objective, threads, chunk
         trunk = req.surface_distance or trunk_distance(rings)
         w = module_wrenches(rings, load)
@@ -514,14 +514,15 @@ def _run_search(rings, layout, actuators, tasks, load, req, objective, seed, bud
     found = []
     feas_evals = 0
     for x_start in starts:
+        ev = 0
         if prob.violation(x_start[None])[0] > 0:
             # feasibility first: the scale of an infeasible centre is its worst margin, a
             # min over constraints whose kinks stall the search; the summed squared violations
             # pull every failing constraint at once
-            x_start, _, ev = _compass(prob.violation, x_start, lo, hi, max_evals=per_start // 2,
+            x_start, _, ev = _compass(prob.violation, x_start, lo, hi, max_evals=per_start // 3,
                                       step0=0.1, stop_at=0.0)
             feas_evals += ev
-        xs, fs, _ = _compass(prob.value, x_start, lo, hi, max_evals=per_start, step0=0.1)
+        xs, fs, _ = _compass(prob.value, x_start, lo, hi, max_evals=per_start - ev, step0=0.1)
         found.append((fs, xs))
     found.sort(key=lambda t: t[0])
     history.append((0, prob.n_evals, found[0][0], time.perf_counter() - t0))
@@ -567,7 +568,7 @@ def optimise_anchors(rings: RingSet, actuator: ActuatorSpec | str | None = None,
     (default ``CorrectiveLoad()``). requirements: margins, keep-outs, mount limits, optional scan
     surface distance. layout: shared/separate middle mounts, symmetry, hole pitch. objective:
     ``"lex"``, ``"gci"`` or ``"force"`` (see module doc). seed: the run is deterministic for a seed.
-    budget: search effort (1.0 ~ 30 s on 2 cores for the example; generations scale with it).
+    budget: search effort (1.0 ~ 40 s on 2 cores for the example; evaluations scale with sqrt(budget), DE generations with budget).
     threads: threads evaluating the population (numpy kernels release the GIL). progress:
     ``callback(stage, done, total, best_value)``.
 
@@ -638,7 +639,7 @@ def optimise_anchors(rings: RingSet, actuator: ActuatorSpec | str | None = None,
                                   t_grid=(0.5, 1.0), seed=seed + 1, threads=threads,
                                   extra_rays=extra)
             x2, f2, ev2 = _compass(fine2.value, x, lay.lower_bounds, lay.upper_bounds,
-                                   max_evals=int(SEARCH["polish_evals"] * max(budget, 0.2) ** 0.5 / 2),
+                                   max_evals=int(SEARCH["polish_evals"] * max(budget, 0.2) ** 0.5 / 3),
                                    step0=0.01)
             claimed2 = {m: float(np.clip(fine2.terms(x2[None])[m]["scale"][0], 0.0, 1.0)) for m in MODULES}
             design2 = build_design(rings, lay, x2, actuators, tasks, load, req)

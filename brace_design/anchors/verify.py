@@ -150,8 +150,15 @@ def verify_module(geom: ModuleGeometry, task: TaskSpace, req: Requirements, trun
     if not failures:
         s = claimed_scale
         if bisect and claimed_scale < 1.0:
-            # the optimiser's estimate is conservative: push up to the dense set's own edge
-            s = 1.0 if passes(1.0) else edge(claimed_scale, 1.0)
+            # the optimiser's estimate is conservative: push up to the dense set's own edge,
+            # stepping up by 1/32 first (the edge is usually close) and bisecting the last step
+            lo = claimed_scale
+            while lo < 1.0:
+                hi = min(1.0, lo + 1.0 / 32)
+                if not passes(hi):
+                    break
+                lo = hi
+            s = lo if lo >= 1.0 else edge(lo, hi)
     elif not bisect:
         return Verification(float("nan"), claimed_scale, failures, {}, [], ch, q, len(q))
     else:

@@ -243,7 +243,7 @@ def register(app: typer.Typer) -> None:
         actuator_upper: Optional[str] = typer.Option(None, "--actuator-upper", help="Actuator "
                                                      "for the upper module if different"),
         seed: int = typer.Option(0, "--seed", help="Random seed (the run is deterministic)"),
-        budget: float = typer.Option(1.0, "--budget", help="Search effort (1 ~ 30 s on 2 cores)"),
+        budget: float = typer.Option(1.0, "--budget", help="Search effort (1 ~ 40 s on 2 cores)"),
         objective: str = typer.Option("lex", "--objective", help="lex (scale, then worst "
                                       "1/kappa) | gci | force"),
         separate_mounts: bool = typer.Option(False, "--separate-mounts", help="24 mounting "
