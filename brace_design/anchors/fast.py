@@ -72,7 +72,8 @@ class ModuleProblem:
     n_dirs: random boundary directions added to the axis extremes and pairwise diagonals;
     t_grid: scales (0, 1] sampled on each ray; leg_points: points per leg for the torso check;
     band_points: points per band crossing for the leg-band check;
-    search_margin: extra margin (m; the same fraction 1 mm -> 1 deg of bend, 2 % of force) the
+    search_margin: extra margin at task scale 1 (m; proportional to ``task.scale`` below 1; the
+    same fraction 1 mm -> 1 deg of bend, 2 % of force) the
     normalised ``margins`` demand beyond the requirements (``raw`` excludes it).
     """
 
@@ -82,7 +83,10 @@ class ModuleProblem:
                  band_points: int = 7,
                  seed: int = 0, search_margin: float = 0.002, extra_rays: np.ndarray | None = None):
         self.module, self.act, self.req, self.trunk = module, actuator, req, trunk
-        self.search_margin = float(search_margin)
+        # what the rays can miss between samples grows with the size of the task space, so the
+        # margin the search keeps is scaled with the requested task scale (2 mm at scale 1)
+        self.search_margin = float(search_margin) * min(1.0, max(float(task.scale), 0.0)) \
+            if task.kind != "poses" else float(search_margin)
         self.T_home = rings.T_lower_upper(module)
         lo = rings[MODULE_RINGS[module][0]]
         self.R_lo, self.p_lo = lo.R_PR, lo.p_PR
