@@ -1,18 +1,9 @@
 """What machine a benchmark ran on, for the header of its table (the figures mean little without
-it: these machines are shared and noisy)."""
+it: these machines are shared and noisy). The one implementation lives in the package, where the
+sweep's manifest uses it too."""
 
 from __future__ import annotations
 
-import platform
-from pathlib import Path
+from brace_design.sweep.runner import cpu_model
 
-
-def cpu_model() -> str:
-    """The CPU's model name from /proc/cpuinfo (Linux), else what platform knows."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
+__all__ = ["cpu_model"]

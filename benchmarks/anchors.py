@@ -16,10 +16,6 @@ from __future__ import annotations
 import argparse
 import datetime
 import os
-import platform
-import subprocess
-import sys
-import tempfile
 import time
 from pathlib import Path
 

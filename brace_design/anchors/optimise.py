@@ -33,7 +33,7 @@ from ..errors import DesignError
 from ..model import (ActuatorSpec, BraceDesign, CorrectiveLoad, ModuleGeometry, Mount, MountJoint,
                      RingSet, TaskSpace)
 from .baseline import symmetric_design
-from .fast import CONSTRAINTS, ModuleProblem, evaluate_chunked, objective_terms
+from .fast import ModuleProblem, evaluate_chunked, objective_terms
 from .layout import Layout, LayoutOptions
 from .requirements import (MODULE_RINGS, Requirements, bands_near, module_wrenches,
                            torso_model_record, trunk_distance)

@@ -63,7 +63,8 @@ def _now() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="seconds")
 
 
-def _cpu_model() -> str:
+def cpu_model() -> str:
+    """The CPU's model name from /proc/cpuinfo (Linux), else what platform knows."""
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.startswith("model name"):
@@ -75,7 +76,7 @@ def _cpu_model() -> str:
 
 def machine_info() -> dict:
     return {"hostname": socket.gethostname(), "platform": platform.platform(),
-            "python": platform.python_version(), "cpu": _cpu_model(), "nproc": os.cpu_count()}
+            "python": platform.python_version(), "cpu": cpu_model(), "nproc": os.cpu_count()}
 
 
 def versions() -> dict:

@@ -11,7 +11,6 @@ from brace_design.anchors.requirements import (KeepOut, Requirements, bands_near
 from brace_design.anchors.verify import check_poses
 from brace_design.errors import DesignError
 from brace_design.examples import girl_158_rings
-from brace_design.kinematics.taskspace import displaced_pose
 from brace_design.kinematics.stewart import leg_lengths
 from brace_design.model import CorrectiveLoad, TaskSpace
 

@@ -4,8 +4,8 @@ import pytest
 
 from brace_design import model
 from brace_design.actuators import get_actuator
-from brace_design.anchors.optimise import MODULES, baseline_for, optimise_anchors
-from brace_design.anchors.requirements import Requirements, module_wrenches, trunk_distance
+from brace_design.anchors.optimise import MODULES, optimise_anchors
+from brace_design.anchors.requirements import Requirements, module_wrenches
 from brace_design.anchors.verify import check_poses
 from brace_design.cli import main
 from brace_design.errors import DesignError

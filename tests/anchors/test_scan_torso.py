@@ -13,7 +13,6 @@ from brace_design.fitting.rings import FitOptions, fit_scan_file
 from brace_design.fitting.truth import coarse
 from brace_design.kinematics.interference import leg_torso_clearance
 from brace_design.kinematics.taskspace import dense_samples, displaced_pose
-from brace_design.scans.distance import scan_in_patient_frame
 from brace_design.scans.synthetic import make_torso
 
 
