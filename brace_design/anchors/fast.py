@@ -64,6 +64,7 @@ class FastResult:
     force_cap: np.ndarray
     tau_max: np.ndarray
     raw: np.ndarray
+    jac: tuple | None = None  # (J (P, N, 6, 6), det_ok (P, N), L_c (P,)) for 1/kappa on demand
 
 
 class ModuleProblem:
@@ -123,9 +124,12 @@ class ModuleProblem:
         return self
 
     # ------------------------------------------------------------------------------------------
-    def evaluate(self, A: np.ndarray, B: np.ndarray) -> FastResult:
+    def evaluate(self, A: np.ndarray, B: np.ndarray, kappa_poses: np.ndarray | None = None) -> FastResult:
         """A (P, 6, 3) base joints (lower ring frame), B (P, 6, 3) platform joints (upper ring
-        frame), metres -> :class:`FastResult` over this problem's N poses."""
+        frame), metres -> :class:`FastResult` over this problem's N poses. kappa_poses: optional
+        (N,) bool mask of the poses whose 1/kappa is wanted (the others get NaN): the
+        eigen-decomposition is the costliest step and the objective needs it only inside the
+        feasible scale."""
         act, req = self.act, self.req
         P, N = A.shape[0], self.q.shape[0]
         Rb = np.einsum("nij,pkj->pnki", self.R, B)                        # (P, N, 6, 3)
@@ -183,10 +187,7 @@ class ModuleProblem:
         # conditioning of the homogenised Jacobian, L_c = platform anchor radius (the engine's
         # kinematics.fk.characteristic_length: mean |b_i|)
         Lc = np.linalg.norm(B, axis=-1).mean(axis=1)                           # (P,)
-        Jh = J.copy()
-        Jh[..., 3:] /= Lc[:, None, None, None]
-        ev = np.linalg.eigvalsh(np.swapaxes(Jh, -1, -2) @ Jh)                  # sigma^2, ascending
-        ik = np.where(det_ok, np.sqrt(np.maximum(ev[..., 0], 0.0) / ev[..., -1]), 0.0)
+        ik = self._inv_kappa(J, det_ok, Lc, kappa_poses)
         # the search aims a little inside the feasible set (search_margin), because the rays
         # and the few scales sampled here can miss extremes the dense verification finds
         sm = self.search_margin
@@ -197,7 +198,28 @@ class ModuleProblem:
         margins[..., 3] = (raw[..., 3] - sm) / _LENGTH_NORM
         margins[..., 4] = np.maximum((raw[..., 4] - 0.02 * self.F_allow * sm / 0.001) / self.F_allow, -10.0)
         margins[..., 5] = (raw[..., 5] - sm) / _LENGTH_NORM
-        return FastResult(margins, ik, fcap, tau_max, raw)
+        return FastResult(margins, ik, fcap, tau_max, raw, (J, det_ok, Lc))
+
+    @staticmethod
+    def _inv_kappa(J, det_ok, Lc, mask) -> np.ndarray:
+        """(P, N) 1/kappa(J_h) at the poses of ``mask`` (all if None), NaN elsewhere."""
+        P, N = J.shape[:2]
+        sel = slice(None) if mask is None else np.flatnonzero(mask)
+        Jh = J[:, sel].copy()
+        Jh[..., 3:] /= Lc[:, None, None, None]
+        ev = np.linalg.eigvalsh(np.swapaxes(Jh, -1, -2) @ Jh)                  # sigma^2, ascending
+        ik = np.where(det_ok[:, sel], np.sqrt(np.maximum(ev[..., 0], 0.0) / ev[..., -1]), 0.0)
+        if mask is None:
+            return ik
+        out = np.full((P, N), np.nan)
+        out[:, sel] = ik
+        return out
+
+    def inv_kappa(self, r: "FastResult", mask: np.ndarray) -> np.ndarray:
+        """1/kappa at the poses of ``mask`` for the candidates of result ``r`` (from the
+        Jacobians it kept), NaN elsewhere."""
+        J, det_ok, Lc = r.jac
+        return self._inv_kappa(J, det_ok, Lc, mask)
 
     # ------------------------------------------------------------------------------------------
     def scale(self, margins: np.ndarray) -> np.ndarray:
@@ -221,8 +243,13 @@ class ModuleProblem:
 
 def objective_terms(prob: ModuleProblem, A: np.ndarray, B: np.ndarray) -> dict:
     """(P,) scale, worst 1/kappa, mean 1/kappa and worst force capacity over poses with t <= scale."""
-    r = prob.evaluate(A, B)
+    # the margins do not depend on 1/kappa, so the scale is known before it; 1/kappa is needed
+    # only at poses inside the largest scale of the batch (often the centre alone). The scale is
+    # computed first, then 1/kappa from the Jacobians the evaluation kept.
+    r = prob.evaluate(A, B, kappa_poses=np.zeros(len(prob.t_of_pose), bool))
     S = prob.scale(r.margins)
+    need = prob.t_of_pose <= max(float(np.maximum(S, 0.0).max()), 0.0) + 1e-12
+    r.inv_kappa = prob.inv_kappa(r, need)
     inside = prob.t_of_pose[None, :] <= np.maximum(S, 0.0)[:, None] + 1e-12
     ik = np.where(inside, r.inv_kappa, np.inf).min(1)
     gci = np.where(inside, r.inv_kappa, 0.0).sum(1) / inside.sum(1)
