@@ -26,7 +26,7 @@ from ..model import ActuatorSpec, RingSet, TaskSpace
 from .requirements import MODULE_RINGS, Requirements, bands_near
 
 #: Constraint names, in the order of the last axis of ``FastResult.margins``.
-CONSTRAINTS = ("stroke", "bend", "leg_leg", "torso", "force", "band")
+CONSTRAINTS = ("stroke", "bend", "leg_leg", "torso", "force", "band", "conditioning")
 #: Normalisers turning each margin into a dimensionless number (m, rad, fraction of force limit).
 _LENGTH_NORM = 0.02
 
@@ -54,10 +54,10 @@ _PAIRS = np.array([(i, j) for i in range(6) for j in range(i + 1, 6)])
 
 @dataclass
 class FastResult:
-    """margins (P, N, 6): normalised margin of each constraint (min over legs) per pose, >= 0 ok;
+    """margins (P, N, 7): normalised margin of each constraint (min over legs) per pose, >= 0 ok;
     inv_kappa (P, N): 1/kappa(J_h); force_cap (P, N): weakest-direction pure-force capacity (N);
-    tau_max (P, N): largest |leg force| for the load (N); raw (P, N, 6) margins in SI units
-    (m, rad, m, m, N, m), in the order of :data:`CONSTRAINTS`."""
+    tau_max (P, N): largest |leg force| for the load (N); raw (P, N, 7) margins in SI units
+    (m, rad, m, m, N, m, 1/kappa), in the order of :data:`CONSTRAINTS`."""
 
     margins: np.ndarray
     inv_kappa: np.ndarray
@@ -136,7 +136,7 @@ class ModuleProblem:
         l = self.p[None, :, None, :] + Rb - A[:, None]
         L = np.sqrt(np.einsum("...k,...k->...", l, l))
         u = l / L[..., None]
-        raw = np.empty((P, N, 6))
+        raw = np.empty((P, N, 7))
         # stroke (m)
         raw[..., 0] = np.minimum(L - act.L_min, act.L_max - L).min(-1) - req.stroke_margin
         # U-joint bend (rad): joint axes = leg directions at the home pose (ModuleGeometry default)
@@ -187,7 +187,9 @@ class ModuleProblem:
         # conditioning of the homogenised Jacobian, L_c = platform anchor radius (the engine's
         # kinematics.fk.characteristic_length: mean |b_i|)
         Lc = np.linalg.norm(B, axis=-1).mean(axis=1)                           # (P,)
-        ik = self._inv_kappa(J, det_ok, Lc, kappa_poses)
+        floor = req.min_inv_kappa
+        ik = self._inv_kappa(J, det_ok, Lc, None if floor is not None else kappa_poses)
+        raw[..., 6] = ik - floor if floor is not None else np.inf
         # the search aims a little inside the feasible set (search_margin), because the rays
         # and the few scales sampled here can miss extremes the dense verification finds
         sm = self.search_margin
@@ -198,6 +200,7 @@ class ModuleProblem:
         margins[..., 3] = (raw[..., 3] - sm) / _LENGTH_NORM
         margins[..., 4] = np.maximum((raw[..., 4] - 0.02 * self.F_allow * sm / 0.001) / self.F_allow, -10.0)
         margins[..., 5] = (raw[..., 5] - sm) / _LENGTH_NORM
+        margins[..., 6] = raw[..., 6] / 0.1       # 1/kappa is exact at a pose: no search margin
         return FastResult(margins, ik, fcap, tau_max, raw, (J, det_ok, Lc))
 
     @staticmethod
@@ -249,7 +252,8 @@ def objective_terms(prob: ModuleProblem, A: np.ndarray, B: np.ndarray) -> dict:
     r = prob.evaluate(A, B, kappa_poses=np.zeros(len(prob.t_of_pose), bool))
     S = prob.scale(r.margins)
     need = prob.t_of_pose <= max(float(np.maximum(S, 0.0).max()), 0.0) + 1e-12
-    r.inv_kappa = prob.inv_kappa(r, need)
+    if prob.req.min_inv_kappa is None:     # with a floor, evaluate() computed it everywhere
+        r.inv_kappa = prob.inv_kappa(r, need)
     inside = prob.t_of_pose[None, :] <= np.maximum(S, 0.0)[:, None] + 1e-12
     ik = np.where(inside, r.inv_kappa, np.inf).min(1)
     gci = np.where(inside, r.inv_kappa, 0.0).sum(1) / inside.sum(1)

@@ -184,7 +184,7 @@ def _failing(design: BraceDesign, m: str, q: np.ndarray, req: Requirements,
     w = module_wrenches(rings, load)
     ch = check_poses(design.module(m), q, req, trunk, w[m], load.safety_factor, load.stiffness,
                      rings[MODULE_RINGS[m][0]].T_PR, bands=bands_near(rings, m, req.limits))
-    tol = np.array([1.0, 1.0, 1.0, 1.0, 0.0, 1.0])  # normalise: m, rad, m, m, m as is; force / F_allow
+    tol = np.array([1.0, 1.0, 1.0, 1.0, 0.0, 1.0, 1.0])  # normalise: SI as is; force / F_allow
     worst = (ch.margins / np.where(tol > 0, 1.0, design.module(m).actuator.max_force)).min(1)
     idx = np.flatnonzero(worst < 0)
     idx = idx[np.argsort(worst[idx])][:n_max]
@@ -271,6 +271,9 @@ def diagnose(geom: ModuleGeometry, task: TaskSpace, req: Requirements, trunk, wr
         elif name == "torso":
             out.append(f"{geom.name} module: an actuator comes {-worst * 1e3:.1f} mm closer to the "
                        f"trunk than the {req.torso_margin * 1e3:.0f} mm margin at {where}")
+        elif name == "conditioning":
+            out.append(f"{geom.name} module: worst 1/kappa(J_h) {req.min_inv_kappa + worst:.3f} is "
+                       f"below the required {req.min_inv_kappa:.3f} at {where}")
         elif name == "band":
             out.append(f"{geom.name} module: an actuator comes {-worst * 1e3:.1f} mm closer to a ring "
                        f"band than the {req.band_margin * 1e3:.0f} mm margin at {where}")
@@ -701,7 +704,7 @@ def optimise_anchors(rings: RingSet, actuator: ActuatorSpec | str | None = None,
         "layout": dataclasses.asdict(lay_opt),
         "requirements": {"stroke_margin_m": req.stroke_margin, "bend_limit_rad": req.bend_limit,
                          "leg_margin_m": req.leg_margin, "torso_margin_m": req.torso_margin,
-                         "band_margin_m": req.band_margin,
+                         "band_margin_m": req.band_margin, "min_inv_kappa": req.min_inv_kappa,
                          "keepouts": [dataclasses.asdict(k) for k in req.keepouts],
                          "limits": dataclasses.asdict(req.limits),
                          "torso_model": torso_model_record(req)},

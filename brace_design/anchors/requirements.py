@@ -103,6 +103,10 @@ class Requirements:
         the joint centre) is too coarse near a leg's own joints, where the real actuator is the
         narrow clevis or rod: enforced at 2 mm it leaves no feasible layout on the example's
         short trunk (and halves the planted circles' reach). See docs/anchors.md.
+    min_inv_kappa: optional floor on 1/kappa(J_h) at every pose (force transmission; None =
+        off, the default). The lexicographic objective buys reach with conditioning (the
+        example's upper module ends near 0.07); a floor keeps a full-reach design from going
+        near-singular.
     keepouts: arcs without mounts.
     limits: mount geometry bounds.
     surface_distance: optional torso signed-distance callable from a scan; None -> the trunk is
@@ -114,6 +118,7 @@ class Requirements:
     leg_margin: float = 0.003
     torso_margin: float = 0.005
     band_margin: float | None = None
+    min_inv_kappa: float | None = None
     keepouts: tuple[KeepOut, ...] = field(default_factory=default_keepouts)
     limits: MountLimits = field(default_factory=MountLimits)
     surface_distance: SurfaceDistance | None = None
@@ -129,6 +134,9 @@ class Requirements:
             if not (np.isfinite(v) and v > 0):
                 raise DesignError(f"{name.replace('_', ' ')} must be > 0 {unit}, got {v * f:g} {unit}; "
                                   "a zero margin leaves no tolerance for printing and fitting")
+        if self.min_inv_kappa is not None and not (0.0 < self.min_inv_kappa < 1.0):
+            raise DesignError(f"min 1/kappa must be in (0, 1), got {self.min_inv_kappa:g}; 0.1-0.3 "
+                              "is a usual range")
         for k in self.keepouts:
             if k.ring not in ("pelvic", "mid", "upper"):
                 raise DesignError(f"keep-out ring {k.ring!r} is not pelvic, mid or upper")

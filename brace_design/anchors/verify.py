@@ -28,7 +28,7 @@ from .requirements import Requirements
 
 @dataclass
 class PoseChecks:
-    """Per-pose results for N poses: margins (N, 6) in SI (m, rad, m, m, N, m; >= 0 passes) in
+    """Per-pose results for N poses: margins (N, 7) in SI (m, rad, m, m, N, m, 1/kappa; >= 0 passes) in
     the order of ``CONSTRAINTS``; L (N, 6) leg lengths (m); bend (N, 6) worst bend of each leg
     (rad); tau (N, 6) leg forces for the load (N); inv_kappa (N,); force_cap (N,) (N);
     moment_cap (N,) (N m); band (N,) smallest actuator-body to ring-band clearance (m; inf
@@ -72,7 +72,7 @@ def check_poses(geom: ModuleGeometry, q: np.ndarray, req: Requirements, trunk, w
         m2 = evaluate_module(geom, q, wrench=lambda qq: -w0 + qq @ K.T, safety_factor=safety_factor)
         tau_max = np.maximum(mm.required_force, m2.required_force)
     N = len(q)
-    m = np.empty((N, 6))
+    m = np.empty((N, 7))
     m[:, 0] = mm.stroke_margin - req.stroke_margin
     bb, bp = joint_bend_angles(geom, T)
     bend = np.maximum(bb, bp)
@@ -84,6 +84,7 @@ def check_poses(geom: ModuleGeometry, q: np.ndarray, req: Requirements, trunk, w
     m[:, 4] = act.max_force / safety_factor - tau_max
     band = leg_band_clearance(geom, T, T_lo, bands).min(1) if len(bands) else np.full(N, np.inf)
     m[:, 5] = band - req.band_margin if req.band_margin is not None else np.inf
+    m[:, 6] = mm.inv_cond - req.min_inv_kappa if req.min_inv_kappa is not None else np.inf
     # leg forces for the base load (for reports): tau = J^-T w
     s = leg_state(geom.p_base, geom.p_platform, T)
     tau = np.linalg.pinv(np.swapaxes(inverse_jacobian_from_state(s), -1, -2)) @ w0
@@ -114,7 +115,7 @@ class Verification:
 
 #: Tolerances under which a constraint counts as binding (SI: m, rad, m, m, fraction of force).
 BINDING_TOL = {"stroke": 0.001, "bend": np.deg2rad(1.0), "leg_leg": 0.001, "torso": 0.001, "force": 0.02,
-               "band": 0.001}
+               "band": 0.001, "conditioning": 0.005}
 
 
 def verify_module(geom: ModuleGeometry, task: TaskSpace, req: Requirements, trunk, wrench,

@@ -164,7 +164,7 @@ def run_optimise(rings_path: Path, out: Path, *, actuator: Optional[str] = None,
                  objective: str = "lex", separate_mounts: bool = False, asymmetric: bool = False,
                  hole_pitch_mm: Optional[float] = None, stroke_margin_mm: float = 2.0,
                  leg_margin_mm: float = 3.0, torso_margin_mm: float = 5.0,
-                 band_margin_mm: Optional[float] = None,
+                 band_margin_mm: Optional[float] = None, min_inv_kappa: Optional[float] = None,
                  bend_limit_deg: float = 40.0, no_keepouts: bool = False,
                  accept_partial: bool = False, suggest: bool = True, threads: int = 2,
                  scan: Optional[Path] = None, no_scan: bool = False,
@@ -185,6 +185,7 @@ def run_optimise(rings_path: Path, out: Path, *, actuator: Optional[str] = None,
     req = Requirements(stroke_margin=stroke_margin_mm / 1e3, leg_margin=leg_margin_mm / 1e3,
                        torso_margin=torso_margin_mm / 1e3,
                        band_margin=None if band_margin_mm is None else band_margin_mm / 1e3,
+                       min_inv_kappa=min_inv_kappa,
                        bend_limit=np.deg2rad(bend_limit_deg),
                        **({"keepouts": ()} if no_keepouts else {}))
     field, note = torso_field(rings, rings_path, scan, no_scan, req.limits)
@@ -264,6 +265,9 @@ def register(app: typer.Typer) -> None:
                                             "even if a module reaches scale < 1"),
         no_suggest: bool = typer.Option(False, "--no-suggest", help="Skip the catalogue search "
                                         "for modules short of scale 1 (faster)"),
+        min_inv_kappa: Optional[float] = typer.Option(None, "--min-inv-kappa", help="Require "
+                                                      "worst 1/kappa(J_h) >= this at every pose "
+                                                      "(default: no floor)"),
         scan: Optional[Path] = typer.Option(None, "--scan", help="The scan the rings were fitted "
                                             "to, for the leg-torso clearance (default: the file "
                                             "recorded in rings.json, if found unchanged)"),
@@ -277,6 +281,7 @@ def register(app: typer.Typer) -> None:
                      asymmetric=asymmetric, hole_pitch_mm=hole_pitch_mm,
                      stroke_margin_mm=stroke_margin_mm, leg_margin_mm=leg_margin_mm,
                      torso_margin_mm=torso_margin_mm, band_margin_mm=band_margin_mm,
+                     min_inv_kappa=min_inv_kappa,
                      bend_limit_deg=bend_limit_deg,
                      no_keepouts=no_keepouts, accept_partial=accept_partial,
                      suggest=not no_suggest, scan=scan, no_scan=no_scan, quiet=quiet)

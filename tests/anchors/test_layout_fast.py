@@ -113,7 +113,8 @@ def test_wrenches_balance_three_point_load():
 
 
 def test_fast_path_agrees_with_the_kinematics_engine():
-    req = Requirements(band_margin=0.002)  # enforce the band check so both paths compute it
+    # enforce the band check and a 1/kappa floor so both paths compute them
+    req = Requirements(band_margin=0.002, min_inv_kappa=0.05)
     lay = _layout()
     acts = {"lower": ACT, "upper": ACT}
     tasks = {"lower": TaskSpace(), "upper": TaskSpace()}
@@ -148,6 +149,8 @@ def test_fast_path_agrees_with_the_kinematics_engine():
             # leg segments and frames -> equal to rounding
             assert np.allclose(r.raw[0, :, 5], ch.margins[:, 5], atol=1e-9)
             assert np.isfinite(ch.margins[:, 5]).all()
+            # conditioning floor: the same 1/kappa on both paths
+            assert np.allclose(r.raw[0, :, 6], ch.margins[:, 6], atol=1e-8)
             assert np.allclose(r.inv_kappa[0], ch.inv_kappa, atol=1e-8)
             assert np.allclose(r.force_cap[0], ch.force_cap, rtol=1e-6)
 

@@ -79,7 +79,7 @@ def test_optimum_satisfies_every_constraint_on_a_fresh_dense_set(planted):
                          T_lower_P=rings[{"lower": "pelvic", "upper": "mid"}[m]].T_PR)
         # verification is sample-based (2 633 poses); between samples a constraint may dip by
         # a fraction of a millimetre: stroke/leg/torso 0.3 mm, bend 0.2 deg, force 0.5 N
-        tol = np.array([3e-4, np.deg2rad(0.2), 3e-4, 3e-4, 0.5, 3e-4])  # last: band (not enforced: inf)
+        tol = np.array([3e-4, np.deg2rad(0.2), 3e-4, 3e-4, 0.5, 3e-4, 1e-3])  # band, kappa: off (inf)
         assert (ch.margins >= -tol).all(), ch.margins.min(0)
     # mounts carry exactly the modules' joints
     for mt in planted.mounts:
@@ -157,3 +157,27 @@ def test_cli_writes_design_plots_and_table(tmp_path):
     assert d.provenance["seed"] == 0 and "lower.worst_inv_kappa" in d.metrics
     txt = (out / "metrics.txt").read_text()
     assert "stroke margin left (mm)" in txt and "baseline" in txt
+
+
+def test_conditioning_floor_holds_on_the_dense_set():
+    """With Requirements(min_inv_kappa=k) a verified design keeps 1/kappa >= k at every dense
+    pose of its verified scale (checked again on a fresh set)."""
+    req = Requirements(keepouts=(), surface_distance=thin_trunk, min_inv_kappa=0.2)
+    d = optimise_anchors(circle_rings(), "L16-50-150", PLANTED_TASK, requirements=req, seed=1,
+                         budget=0.1, suggest_actuators=False)
+    w = module_wrenches(d.rings, d.load)
+    checked = 0
+    for m in MODULES:
+        s = d.metrics[f"{m}.scale"]
+        t = d.task(m)
+        q = dense_samples(t.scaled(t.scale * s), seed=777)
+        ch = check_poses(d.module(m), q, req, thin_trunk, w[m], 1.5,
+                         T_lower_P=d.rings[{"lower": "pelvic", "upper": "mid"}[m]].T_PR)
+        if s == 0.0 and (ch.margins < 0).any():
+            continue  # not even the centre is feasible: nothing verified to hold
+        assert d.metrics[f"{m}.worst_inv_kappa"] >= 0.2 - 1e-9
+        assert ch.inv_kappa.min() > 0.2 - 5e-3, (m, ch.inv_kappa.min())
+        checked += 1
+    assert checked >= 1
+    with pytest.raises(DesignError, match="min 1/kappa must be in"):
+        Requirements(min_inv_kappa=1.5).check()
