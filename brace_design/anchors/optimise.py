@@ -69,36 +69,32 @@ class SearchProblem:
                                        ).with_safety(load.safety_factor) for m in MODULES}
         self.n_evals = 0
 
-    def terms(self, X: np.ndarray) -> dict:
-        """(P, D) -> {module: {term: (P,)}} with spacing folded into the scale."""
+    def _raw_terms(self, X: np.ndarray) -> tuple[np.ndarray, dict]:
+        """(P, D) -> (mount spacing margin (P,) m, {module: fast-path terms (P,)})."""
         X = np.atleast_2d(X)
         dec = self.layout.decode(X)
-        spacing = self.layout.spacing_margin(dec)
         out = {}
         for m, prob in self.probs.items():
             A, B = dec.anchors[m]
             parts = evaluate_chunked(lambda s: objective_terms(prob, A[s], B[s]), len(X), self.chunk,
                                      self.threads)
-            t = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-            t["scale"] = np.where(spacing < 0, np.minimum(t["scale"], spacing / 0.02), t["scale"])
-            t["force_cap"] = t["force_cap"] / prob.act.max_force
-            out[m] = t
+            out[m] = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
         self.n_evals += len(X)
+        return self.layout.spacing_margin(dec), out
+
+    def terms(self, X: np.ndarray) -> dict:
+        """(P, D) -> {module: {term: (P,)}} with spacing folded into the scale."""
+        spacing, out = self._raw_terms(X)
+        for m, t in out.items():
+            t["scale"] = np.where(spacing < 0, np.minimum(t["scale"], spacing / 0.02), t["scale"])
+            t["force_cap"] = t["force_cap"] / self.probs[m].act.max_force
         return out
 
     def violation(self, X: np.ndarray) -> np.ndarray:
         """(P, D) -> (P,) sum of squared normalised constraint violations at the task centres
         (both modules) and of the mount spacing; 0 when both centres are feasible."""
-        X = np.atleast_2d(X)
-        dec = self.layout.decode(X)
-        tot = np.minimum(self.layout.spacing_margin(dec) / 0.02, 0.0) ** 2
-        for m, prob in self.probs.items():
-            A, B = dec.anchors[m]
-            parts = evaluate_chunked(lambda s: objective_terms(prob, A[s], B[s]), len(X), self.chunk,
-                                     self.threads)
-            tot = tot + np.concatenate([p_["violation"] for p_ in parts])
-        self.n_evals += len(X)
-        return tot
+        spacing, out = self._raw_terms(X)
+        return np.minimum(spacing / 0.02, 0.0) ** 2 + sum(t["violation"] for t in out.values())
 
     def value(self, X: np.ndarray) -> np.ndarray:
         """(P, D) -> (P,) objective to *minimise* (minus the summed module values)."""
@@ -178,12 +174,7 @@ def _claimed_poses(geom: ModuleGeometry, task: TaskSpace, scale: float) -> np.nd
 def _failing(design: BraceDesign, m: str, q: np.ndarray, req: Requirements,
              load: CorrectiveLoad, n_max: int = 64) -> np.ndarray:
     """Up to n_max poses of q (worst first) where some constraint fails."""
-    from .verify import check_poses
-    rings = design.rings
-    trunk = req.surface_distance or trunk_distance(rings)
-    w = module_wrenches(rings, load)
-    ch = check_poses(design.module(m), q, req, trunk, w[m], load.safety_factor, load.stiffness,
-                     rings[MODULE_RINGS[m][0]].T_PR, bands=bands_near(rings, m, req.limits))
+    ch = _module_checks(design, m, req, load, q)
     tol = np.array([1.0, 1.0, 1.0, 1.0, 0.0, 1.0, 1.0])  # normalise: SI as is; force / F_allow
     worst = (ch.margins / np.where(tol > 0, 1.0, design.module(m).actuator.max_force)).min(1)
     idx = np.flatnonzero(worst < 0)
@@ -720,17 +711,22 @@ def optimise_anchors(rings: RingSet, actuator: ActuatorSpec | str | None = None,
     return dataclasses.replace(design, metrics=metrics, seed=seed, provenance=provenance)
 
 
-def _checks_at_scale(design: BraceDesign, m: str, req: Requirements, load: CorrectiveLoad,
-                     scale: float):
-    """Per-pose checks (``verify.PoseChecks``) of module m on the verification's dense set
-    (the same seed) scaled to ``scale``."""
+def _module_checks(design: BraceDesign, m: str, req: Requirements, load: CorrectiveLoad,
+                   q: np.ndarray):
+    """Per-pose checks (``verify.PoseChecks``) of module m at displacements q (N, 6), by the
+    engine, with the design's torso model and the ring bands in reach."""
     from .verify import check_poses
     rings = design.rings
     trunk = req.surface_distance or trunk_distance(rings)
     w = module_wrenches(rings, load)
-    q = _claimed_poses(design.module(m), design.task(m), scale)
     return check_poses(design.module(m), q, req, trunk, w[m], load.safety_factor, load.stiffness,
                        rings[MODULE_RINGS[m][0]].T_PR, bands=bands_near(rings, m, req.limits))
+
+
+def _checks_at_scale(design: BraceDesign, m: str, req: Requirements, load: CorrectiveLoad,
+                     scale: float):
+    """:func:`_module_checks` on the verification's dense set (the same seed) at ``scale``."""
+    return _module_checks(design, m, req, load, _claimed_poses(design.module(m), design.task(m), scale))
 
 
 def _fast_scales(design: BraceDesign, req: Requirements, load: CorrectiveLoad, seed: int) -> dict:

@@ -11,6 +11,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import DesignError
+from ..kinematics.interference import ellipse_signed_distance
 from ..model import CorrectiveLoad, RingSet
 
 #: module -> (lower ring level, upper ring level)
@@ -196,12 +197,7 @@ def trunk_distance(rings: RingSet) -> SurfaceDistance:
         z = pts[..., 2]
         x = pts[..., 0] - np.interp(z, zs, cx)
         y = pts[..., 1] - np.interp(z, zs, cy)
-        a = np.interp(z, zs, aa)
-        b = np.interp(z, zs, bb)
-        xa, yb = x / a, y / b
-        rho = np.sqrt(xa * xa + yb * yb) + 1e-12
-        g = np.sqrt((xa / a) ** 2 + (yb / b) ** 2) / rho
-        return (rho - 1.0) / g
+        return ellipse_signed_distance(x, y, np.interp(z, zs, aa), np.interp(z, zs, bb))
 
     return dist
 

@@ -137,7 +137,7 @@ def torso_field(rings, rings_path: Path, scan: Optional[Path], no_scan: bool, li
     as given and beside rings.json), or with ``no_scan`` the ring surrogate.
     Returns (TrunkDistanceField or None, a one-line note for the user)."""
     from ..anchors.requirements import scan_trunk_distance
-    from ..scans.distance import scan_in_patient_frame
+    from ..scans.distance import ScanMismatch, scan_in_patient_frame
 
     if no_scan:
         return None, "ring surrogate (--no-scan): the trunk between rings is interpolated"
@@ -149,12 +149,15 @@ def torso_field(rings, rings_path: Path, scan: Optional[Path], no_scan: bool, li
         if not found:
             return None, (f"ring surrogate: the scan {rec or '(not recorded)'} was not found; pass "
                           "--scan FILE to check the clearance against the scan itself")
-        import hashlib
-        if hashlib.sha256(found[0].read_bytes()).hexdigest() != src.get("sha256"):
+        try:  # scan_in_patient_frame checks the sha256 (one read and hash, not two)
+            patient_scan = scan_in_patient_frame(found[0], src)
+        except ScanMismatch:
             return None, (f"ring surrogate: {found[0]} has changed since the rings were fitted; "
                           "pass --scan FILE (the scan that was fitted)")
         scan = found[0]
-    field = scan_trunk_distance(scan_in_patient_frame(scan, src), rings, limits)
+    else:
+        patient_scan = scan_in_patient_frame(scan, src)
+    field = scan_trunk_distance(patient_scan, rings, limits)
     extra = f"; {field.notes[0]}" if field.notes else ""
     return field, f"scan {Path(scan).name} ({field.describe()}){extra}"
 

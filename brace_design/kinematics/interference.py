@@ -109,7 +109,7 @@ def leg_torso_clearance(geometry: ModuleGeometry, T: np.ndarray, T_P_lower: np.n
     return d.min(axis=-1) - geometry.actuator.body_diameter / 2
 
 
-def _ellipse_signed_distance(x: np.ndarray, y: np.ndarray, a: float, b: float) -> np.ndarray:
+def ellipse_signed_distance(x: np.ndarray, y: np.ndarray, a: float, b: float) -> np.ndarray:
     """First-order signed distance (m, > 0 outside) of points (x, y) to the ellipse with semi-axes
     a, b: ``F / |grad F|`` with ``F = sqrt((x/a)^2 + (y/b)^2) - 1`` (exact on circles; on an
     ellipse the error is second order in distance / radius of curvature)."""
@@ -142,8 +142,8 @@ def segment_band_distance(S: np.ndarray, E: np.ndarray, a: float, b: float, thic
     s = lo[..., None] + (hi - lo)[..., None] * t                         # (..., n)
     P = S[..., None, :] + s[..., None] * (E - S)[..., None, :]            # (..., n, 3)
     x, y, z = P[..., 0], P[..., 1], P[..., 2]
-    r_out = _ellipse_signed_distance(x, y, a + thickness, b + thickness)
-    r_in = _ellipse_signed_distance(x, y, a, b)
+    r_out = ellipse_signed_distance(x, y, a + thickness, b + thickness)
+    r_in = ellipse_signed_distance(x, y, a, b)
     h = np.where(r_out > 0, r_out, np.where(r_in < 0, -r_in, 0.0))      # radial excess
     v = np.maximum(np.abs(z) - hw, 0.0)                                   # vertical excess
     d = np.sqrt(h * h + v * v).min(axis=-1)

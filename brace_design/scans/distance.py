@@ -50,6 +50,10 @@ _MIN_SOLIDITY = 0.93
 _AREA_JUMP = 0.12
 
 
+class ScanMismatch(ScanError):
+    """The scan given is not (provably) the one a ring set was fitted to."""
+
+
 @dataclass(frozen=True)
 class TrunkDistanceField:
     """Signed distance (m, positive outside the body) to the trunk surface, patient frame.
@@ -108,12 +112,16 @@ def _resample_closed(P: np.ndarray, step: float) -> np.ndarray:
     return np.stack([np.interp(t, s, Q[:, 0]), np.interp(t, s, Q[:, 1])], -1)
 
 
+def _area(P: np.ndarray) -> float:
+    """Enclosed area (m^2) of the closed polyline P (N, 2) (shoelace)."""
+    x, y = P[:, 0], P[:, 1]
+    return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+
+
 def _solidity(P: np.ndarray) -> float:
     from scipy.spatial import ConvexHull
 
-    x, y = P[:, 0], P[:, 1]
-    area = 0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
-    return float(area / ConvexHull(P).volume)
+    return _area(P) / float(ConvexHull(P).volume)
 
 
 def trunk_loops(scan: Scan, heights: np.ndarray) -> tuple[list[np.ndarray], list[str]]:
@@ -137,9 +145,7 @@ def trunk_loops(scan: Scan, heights: np.ndarray) -> tuple[list[np.ndarray], list
     if not good.any():
         raise ScanError("no trunk section found between the rings; check the scan covers the trunk "
                         "from below the pelvic ring to above the upper ring")
-    area = np.array([0.0 if p is None else 0.5 * abs(np.dot(p[:, 0], np.roll(p[:, 1], -1))
-                                                       - np.dot(p[:, 1], np.roll(p[:, 0], -1)))
-                     for p in loops])
+    area = np.array([0.0 if p is None else _area(p) for p in loops])
     sol = np.array([_solidity(p) if p is not None else 0.0 for p in loops])
     # an arm merging into the trunk: the loop suddenly grows and stops being convex. Mark from
     # the middle outwards so one merged section taints everything beyond it (arms stay merged).
@@ -234,11 +240,11 @@ def scan_in_patient_frame(path, source: dict) -> Scan:
         raise ScanError(f"{path}: scan not found; pass the scan the rings were fitted to (--scan)")
     want = (source or {}).get("sha256")
     if want is None or "T_scan_patient" not in (source or {}):
-        raise ScanError("the rings do not record which scan they were fitted to (no sha256 / "
+        raise ScanMismatch("the rings do not record which scan they were fitted to (no sha256 / "
                         "T_scan_patient in rings.json); re-fit them with brace-design fit")
     got = hashlib.sha256(path.read_bytes()).hexdigest()
     if got != want:
-        raise ScanError(f"{path.name} is not the scan the rings were fitted to (sha256 {got[:12]}... "
+        raise ScanMismatch(f"{path.name} is not the scan the rings were fitted to (sha256 {got[:12]}... "
                         f"vs {want[:12]}... in rings.json); pass that scan or re-fit the rings")
     orient = source.get("orientation") or {}
     scan = prepare_scan(path, units=source.get("units"), up=orient.get("up"), front=orient.get("front"))
