@@ -47,6 +47,31 @@ def objective(d, prefix=""):
     return tot
 
 
+def kernel_compile_times() -> tuple[float, float]:
+    """(cold, warm) seconds for the first kernel call in a fresh process: cold with an empty numba
+    cache (what the first ``brace-design optimise`` after an install pays), warm with the cache
+    that run left behind (every later process). Measured in subprocesses, so this process's own
+    compiled kernel does not hide it."""
+    import subprocess
+    import sys
+    import tempfile
+    code = ("import time, numpy as np\n"
+            "from brace_design.anchors.fast import ModuleProblem\n"
+            "from brace_design.anchors.requirements import Requirements, trunk_distance, module_wrenches\n"
+            "from brace_design.actuators import get_actuator\n"
+            "from brace_design.examples import girl_158_rings\n"
+            "from brace_design.model import CorrectiveLoad, TaskSpace\n"
+            "r = girl_158_rings(); w = module_wrenches(r, CorrectiveLoad())['lower']\n"
+            "p = ModuleProblem(r, 'lower', get_actuator('L16-50-150'), TaskSpace(), w, Requirements(), trunk_distance(r))\n"
+            "A = np.zeros((1, 6, 3)); A[0, :, 0] = np.linspace(-.1, .1, 6); B = A.copy()\n"
+            "t = time.perf_counter(); p._raw_kernel(A, B); print(time.perf_counter() - t)\n")
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        run = lambda: float(subprocess.run([sys.executable, "-c", code], env=env, check=True,  # noqa: E731
+                                           capture_output=True, text=True).stdout.split()[-1])
+        return run(), run()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=3)
@@ -56,6 +81,7 @@ def main() -> None:
     ap.add_argument("--no-tall", action="store_true", help="skip the taller second patient")
     a = ap.parse_args()
     root = Path(__file__).resolve().parents[1]
+    t_cold, t_warm = kernel_compile_times()
     rings, req, t_field = fitted(root / "scans" / "example_torso.ply")
     kw = dict(actuator_upper=a.actuator_upper, requirements=req, threads=2, suggest_actuators=False)
     runs = []
@@ -78,6 +104,9 @@ def main() -> None:
         f"field (built in {t_field:.1f} s, not in the times below); actuators lower {a.actuator}, "
         f"upper {a.actuator_upper or a.actuator}; budget 1, {a.repeats} seeds; long run budget "
         f"{a.long_budget:g} (seed 0)",
+        f"compiled kernel (anchors/kernel.py), first call in a fresh process: {t_cold:.1f} s with "
+        f"an empty numba cache (once per install), {t_warm:.2f} s with the cache on disk; the "
+        f"times below are with the cache warm",
         "",
         f"time to optimise both modules (s): median {np.median(times):.1f} "
         f"(min {times.min():.1f}, max {times.max():.1f}); long run {t_long:.1f} s",

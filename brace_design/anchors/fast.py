@@ -52,6 +52,27 @@ def segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndar
 _PAIRS = np.array([(i, j) for i in range(6) for j in range(i + 1, 6)])
 
 
+def _kernel_torso(trunk) -> tuple | None:
+    """The trunk model as ``anchors.kernel.evaluate_module``'s torso arguments (kind, grid,
+    origin, upper corner, spacing, zs, cx, cy, aa, bb), or None for a model it does not know
+    (any other callable: the numpy path runs)."""
+    from ..scans.distance import TrunkDistanceField
+    from . import kernel
+    from .requirements import RingSurrogate
+
+    none3 = np.zeros(3)
+    no_grid = np.zeros((2, 2, 2), np.float32)
+    no_grid.setflags(write=False)       # the field's grid is read-only: one compiled signature
+    if isinstance(trunk, TrunkDistanceField):
+        return (kernel.TORSO_GRID, np.ascontiguousarray(trunk.values, np.float32),
+                np.asarray(trunk.origin, float), np.asarray(trunk.upper, float), float(trunk.spacing),
+                none3, none3, none3, none3, none3)
+    if isinstance(trunk, RingSurrogate):
+        return (kernel.TORSO_RINGS, no_grid, none3, none3, 1.0,
+                *(np.ascontiguousarray(v, float) for v in (trunk.zs, trunk.cx, trunk.cy, trunk.aa, trunk.bb)))
+    return None
+
+
 @dataclass
 class FastResult:
     """margins (P, N, 7): normalised margin of each constraint (min over legs) per pose, >= 0 ok;
@@ -118,6 +139,20 @@ class ModuleProblem:
         for r in bands_near(rings, module, req.limits):
             R = self.R_lo.T @ r.R_PR                         # ring axes in the lower ring frame
             self.bands.append((R, self.R_lo.T @ (r.p_PR - self.p_lo), r))
+        self._kernel_args = _kernel_torso(trunk) if req.band_margin is None else None
+        self.use_kernel = self._kernel_args is not None
+        # the kernel wants C-contiguous float64 arrays
+        cont = np.ascontiguousarray
+        self._R, self._p, self._Rq = cont(self.R, float), cont(self.p, float), cont(self.Rq, float)
+        self._R_home, self._p_home = cont(self.T_home[:3, :3], float), cont(self.T_home[:3, 3], float)
+        self._R_lo, self._p_lo = cont(self.R_lo, float), cont(self.p_lo, float)
+        self._Kq = cont(self.Kq, float) if self.Kq is not None else np.zeros((1, 6))
+
+    @property
+    def path(self) -> str:
+        """Which implementation :meth:`evaluate` runs: "kernel" (compiled, ``anchors.kernel``) or
+        "numpy" (a trunk model the kernel does not know, or the band check enforced)."""
+        return "kernel" if self.use_kernel else "numpy"
 
     def with_safety(self, safety_factor: float) -> "ModuleProblem":
         self.F_allow = self.act.max_force / safety_factor
@@ -130,6 +165,33 @@ class ModuleProblem:
         (N,) bool mask of the poses whose 1/kappa is wanted (the others get NaN): the
         eigen-decomposition is the costliest step and the objective needs it only inside the
         feasible scale."""
+        req = self.req
+        if self.use_kernel:
+            raw, J, det_ok, tau_max, fcap = self._raw_kernel(A, B)
+        else:
+            raw, J, det_ok, tau_max, fcap = self._raw_numpy(A, B)
+        # conditioning of the homogenised Jacobian, L_c = platform anchor radius (the engine's
+        # kinematics.fk.characteristic_length: mean |b_i|)
+        Lc = np.linalg.norm(B, axis=-1).mean(axis=1)                           # (P,)
+        floor = req.min_inv_kappa
+        ik = self._inv_kappa(J, det_ok, Lc, None if floor is not None else kappa_poses)
+        raw[..., 6] = ik - floor if floor is not None else np.inf
+        # the search aims a little inside the feasible set (search_margin), because the rays
+        # and the few scales sampled here can miss extremes the dense verification finds
+        sm = self.search_margin
+        margins = np.empty_like(raw)
+        margins[..., 0] = (raw[..., 0] - sm) / _LENGTH_NORM
+        margins[..., 1] = (raw[..., 1] - np.deg2rad(1.0) * sm / 0.001) / req.bend_limit
+        margins[..., 2] = (raw[..., 2] - sm) / _LENGTH_NORM
+        margins[..., 3] = (raw[..., 3] - sm) / _LENGTH_NORM
+        margins[..., 4] = np.maximum((raw[..., 4] - 0.02 * self.F_allow * sm / 0.001) / self.F_allow, -10.0)
+        margins[..., 5] = (raw[..., 5] - sm) / _LENGTH_NORM
+        margins[..., 6] = raw[..., 6] / 0.1       # 1/kappa is exact at a pose: no search margin
+        return FastResult(margins, ik, fcap, tau_max, raw, (J, det_ok, Lc))
+
+    def _raw_numpy(self, A: np.ndarray, B: np.ndarray):
+        """The numpy reference of the kernel: (raw (P, N, 7) with the conditioning column unset,
+        J (P, N, 6, 6), det_ok (P, N), tau_max (P, N) N, force capacity (P, N) N)."""
         act, req = self.act, self.req
         P, N = A.shape[0], self.q.shape[0]
         Rb = np.einsum("nij,pkj->pnki", self.R, B)                        # (P, N, 6, 3)
@@ -175,6 +237,8 @@ class ModuleProblem:
             Minv = np.linalg.inv(JT)
         except np.linalg.LinAlgError:  # an exactly singular pose somewhere in the batch
             Minv = np.linalg.pinv(JT)
+            sv = np.linalg.svd(JT, compute_uv=False)
+            Minv[sv[..., -1] <= 1e-15 * sv[..., 0]] = np.inf    # singular: no statics there
         det_ok = np.isfinite(Minv).all(axis=(-1, -2)) & (np.abs(Minv).max(axis=(-1, -2)) < 1e9)
         Minv = np.where(det_ok[..., None, None], Minv, 0.0)
         tau = np.abs(Minv @ self.wrench)
@@ -184,24 +248,29 @@ class ModuleProblem:
         raw[..., 4] = self.F_allow - tau_max
         rowF = np.sqrt(np.einsum("...ij,...ij->...i", Minv[..., :3], Minv[..., :3])).max(-1)
         fcap = np.where(det_ok & (rowF > 0), act.max_force / np.where(rowF > 0, rowF, 1.0), 0.0)
-        # conditioning of the homogenised Jacobian, L_c = platform anchor radius (the engine's
-        # kinematics.fk.characteristic_length: mean |b_i|)
-        Lc = np.linalg.norm(B, axis=-1).mean(axis=1)                           # (P,)
-        floor = req.min_inv_kappa
-        ik = self._inv_kappa(J, det_ok, Lc, None if floor is not None else kappa_poses)
-        raw[..., 6] = ik - floor if floor is not None else np.inf
-        # the search aims a little inside the feasible set (search_margin), because the rays
-        # and the few scales sampled here can miss extremes the dense verification finds
-        sm = self.search_margin
-        margins = np.empty_like(raw)
-        margins[..., 0] = (raw[..., 0] - sm) / _LENGTH_NORM
-        margins[..., 1] = (raw[..., 1] - np.deg2rad(1.0) * sm / 0.001) / req.bend_limit
-        margins[..., 2] = (raw[..., 2] - sm) / _LENGTH_NORM
-        margins[..., 3] = (raw[..., 3] - sm) / _LENGTH_NORM
-        margins[..., 4] = np.maximum((raw[..., 4] - 0.02 * self.F_allow * sm / 0.001) / self.F_allow, -10.0)
-        margins[..., 5] = (raw[..., 5] - sm) / _LENGTH_NORM
-        margins[..., 6] = raw[..., 6] / 0.1       # 1/kappa is exact at a pose: no search margin
-        return FastResult(margins, ik, fcap, tau_max, raw, (J, det_ok, Lc))
+        return raw, J, det_ok, tau_max, fcap
+
+    def _raw_kernel(self, A: np.ndarray, B: np.ndarray):
+        """:meth:`_raw_numpy` by the compiled kernel (``anchors.kernel.evaluate_module``)."""
+        from . import kernel
+
+        act, req = self.act, self.req
+        A = np.ascontiguousarray(A, float)
+        B = np.ascontiguousarray(B, float)
+        P, N = A.shape[0], self.q.shape[0]
+        raw = np.empty((P, N, 7))
+        tau_max = np.empty((P, N))
+        fcap = np.empty((P, N))
+        J = np.empty((P, N, 6, 6))
+        det_ok = np.empty((P, N), bool)
+        kernel.evaluate_module(
+            A, B, self._R, self._p, self._Rq, self._R_home, self._p_home, self._R_lo, self._p_lo,
+            self.frac, _PAIRS, act.L_min, act.L_max, self.trim, act.body_diameter,
+            req.stroke_margin, req.bend_limit, req.leg_margin, req.torso_margin, act.max_force,
+            self.F_allow, self.wrench, self._Kq, self.Kq is not None, *self._kernel_args,
+            raw, tau_max, fcap, J, det_ok)
+        raw[..., 5] = np.inf            # the band check is not enforced on the kernel path
+        return raw, J, det_ok, tau_max, fcap
 
     @staticmethod
     def _inv_kappa(J, det_ok, Lc, mask) -> np.ndarray:

@@ -180,26 +180,38 @@ def bands_near(rings: RingSet, module: str, limits: "MountLimits", reach: float 
     return [r for r in rings if r.p_PR[2] + r.band_width / 2 >= z0 and r.p_PR[2] - r.band_width / 2 <= z1]
 
 
-def trunk_distance(rings: RingSet) -> SurfaceDistance:
+@dataclass(frozen=True)
+class RingSurrogate:
     """The trunk surrogate when no scan is given: at height z the section is the ellipse obtained
-    by interpolating the rings' centres and inner semi-axes minus their padding clearance linearly
-    between ring levels (constant beyond the end rings). Returns a callable: points (..., 3) in the
-    patient frame -> approximate signed distance (m, positive outside), ``F / |grad F|`` with
-    ``F = sqrt((x/a)^2 + (y/b)^2) - 1`` (exact on circles, first order on ellipses)."""
-    zs = np.array([r.p_PR[2] for r in rings])
-    cx = np.array([r.p_PR[0] for r in rings])
-    cy = np.array([r.p_PR[1] for r in rings])
-    aa = np.array([r.a - r.clearance for r in rings])
-    bb = np.array([r.b - r.clearance for r in rings])
+    by interpolating the rings' centres (``cx``, ``cy``) and inner semi-axes minus their padding
+    clearance (``aa``, ``bb``) linearly between ring levels ``zs`` (constant beyond the end
+    rings), all (3,) in m, patient frame. Called with points (..., 3) in the patient frame ->
+    approximate signed distance (m, positive outside), ``F / |grad F|`` with
+    ``F = sqrt((x/a)^2 + (y/b)^2) - 1`` (exact on circles, first order on ellipses). A dataclass
+    rather than a closure so the compiled kernel (``anchors.kernel``) can evaluate it itself."""
 
-    def dist(pts: np.ndarray) -> np.ndarray:
+    zs: np.ndarray
+    cx: np.ndarray
+    cy: np.ndarray
+    aa: np.ndarray
+    bb: np.ndarray
+
+    def __call__(self, pts: np.ndarray) -> np.ndarray:
         pts = np.asarray(pts, float)
         z = pts[..., 2]
-        x = pts[..., 0] - np.interp(z, zs, cx)
-        y = pts[..., 1] - np.interp(z, zs, cy)
-        return ellipse_signed_distance(x, y, np.interp(z, zs, aa), np.interp(z, zs, bb))
+        x = pts[..., 0] - np.interp(z, self.zs, self.cx)
+        y = pts[..., 1] - np.interp(z, self.zs, self.cy)
+        return ellipse_signed_distance(x, y, np.interp(z, self.zs, self.aa),
+                                       np.interp(z, self.zs, self.bb))
 
-    return dist
+
+def trunk_distance(rings: RingSet) -> RingSurrogate:
+    """The ring surrogate of the trunk (:class:`RingSurrogate`) for a ring set."""
+    return RingSurrogate(zs=np.array([r.p_PR[2] for r in rings]),
+                         cx=np.array([r.p_PR[0] for r in rings]),
+                         cy=np.array([r.p_PR[1] for r in rings]),
+                         aa=np.array([r.a - r.clearance for r in rings]),
+                         bb=np.array([r.b - r.clearance for r in rings]))
 
 
 def scan_trunk_distance(scan, rings: RingSet, limits: MountLimits | None = None,

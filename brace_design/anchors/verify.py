@@ -32,12 +32,13 @@ class PoseChecks:
     the order of ``CONSTRAINTS``; L (N, 6) leg lengths (m); bend (N, 6) worst bend of each leg
     (rad); tau (N, 6) leg forces for the load (N); inv_kappa (N,); force_cap (N,) (N);
     moment_cap (N,) (N m); band (N,) smallest actuator-body to ring-band clearance (m; inf
-    without bands), reported whether or not it is a constraint (``Requirements.band_margin``)."""
+    without bands), reported whether or not it is a constraint (``Requirements.band_margin``).
+    ``tau`` and ``band`` are None when ``check_poses`` was asked for no details."""
 
     margins: np.ndarray
     L: np.ndarray
     bend: np.ndarray
-    tau: np.ndarray
+    tau: np.ndarray | None
     inv_kappa: np.ndarray
     force_cap: np.ndarray
     moment_cap: np.ndarray
@@ -52,13 +53,15 @@ def characteristic_length(geom: ModuleGeometry) -> float:
 def check_poses(geom: ModuleGeometry, q: np.ndarray, req: Requirements, trunk, wrench: np.ndarray,
                 safety_factor: float, stiffness: np.ndarray | None = None,
                 T_lower_P: np.ndarray | None = None, leg_points: int = 21,
-                bands: Sequence = ()) -> PoseChecks:
+                bands: Sequence = (), details: bool = True) -> PoseChecks:
     """All constraints of one module at displacements q (N, 6) from its home pose, computed by
     the kinematics engine (``kinematics.metrics.evaluate_module``, ``kinematics.interference``).
     T_lower_P: (4, 4) pose of the module's lower ring in the patient frame (the torso surface
     distance takes patient-frame points); None = identity. bands: the rings (``model.Ring``,
     patient frame) whose bands the legs must clear (``requirements.bands_near``). Constant load: |tau| is the same for
-    +w and -w; with stiffness both signs of the base load are checked."""
+    +w and -w; with stiffness both signs of the base load are checked. details=False skips what
+    only reports read (the band clearance when it is not enforced: ``band`` is None; the leg
+    forces for the base load: ``tau`` is None), for the verification's bisection steps."""
     act = geom.actuator
     q = np.asarray(q, float)
     T = displaced_pose(geom.T_home, q)
@@ -82,12 +85,16 @@ def check_poses(geom: ModuleGeometry, q: np.ndarray, req: Requirements, trunk, w
     T_lo = np.eye(4) if T_lower_P is None else np.asarray(T_lower_P)
     m[:, 3] = leg_torso_clearance(geom, T, T_lo, dist, n_points=leg_points).min(1) - req.torso_margin
     m[:, 4] = act.max_force / safety_factor - tau_max
-    band = leg_band_clearance(geom, T, T_lo, bands).min(1) if len(bands) else np.full(N, np.inf)
+    band = None
+    if details or req.band_margin is not None:
+        band = leg_band_clearance(geom, T, T_lo, bands).min(1) if len(bands) else np.full(N, np.inf)
     m[:, 5] = band - req.band_margin if req.band_margin is not None else np.inf
     m[:, 6] = mm.inv_cond - req.min_inv_kappa if req.min_inv_kappa is not None else np.inf
-    # leg forces for the base load (for reports): tau = J^-T w
-    s = leg_state(geom.p_base, geom.p_platform, T)
-    tau = np.linalg.pinv(np.swapaxes(inverse_jacobian_from_state(s), -1, -2)) @ w0
+    tau = None
+    if details:
+        # leg forces for the base load (for reports): tau = J^-T w
+        s = leg_state(geom.p_base, geom.p_platform, T)
+        tau = np.linalg.pinv(np.swapaxes(inverse_jacobian_from_state(s), -1, -2)) @ w0
     return PoseChecks(m, mm.L, bend, tau, mm.inv_cond, mm.force_capacity, mm.moment_capacity, band)
 
 
@@ -127,13 +134,13 @@ def verify_module(geom: ModuleGeometry, task: TaskSpace, req: Requirements, trun
     unit = dense_samples(task.scaled(task.scale), seed=seed)
     c = np.asarray(task.centre)
 
-    def at(sc):
+    def at(sc, details=True):
         q = c + (unit - c) * sc
         return q, check_poses(geom, q, req, trunk, wrench, safety_factor, stiffness, T_lower_P,
-                              bands=bands)
+                              bands=bands, details=details)
 
     def passes(sc) -> bool:
-        return not (at(sc)[1].margins < 0).any()
+        return not (at(sc, details=False)[1].margins < 0).any()
 
     def edge(lo, hi):
         """Bisect to tol between a passing scale lo and a failing scale hi; returns the pass."""
@@ -142,7 +149,7 @@ def verify_module(geom: ModuleGeometry, task: TaskSpace, req: Requirements, trun
             lo, hi = (mid, hi) if passes(mid) else (lo, mid)
         return lo
 
-    q, ch = at(claimed_scale)
+    q, ch = at(claimed_scale, details=not bisect)
     failures = []
     for k, name in enumerate(CONSTRAINTS):
         i = int(np.argmin(ch.margins[:, k]))
@@ -171,7 +178,7 @@ def verify_module(geom: ModuleGeometry, task: TaskSpace, req: Requirements, trun
         worst[name] = (float(ch.margins[i, k]), q[i])
     binding = []
     if s < 1.0:
-        _, ch2 = at(min(1.0, s + 2e-3))
+        _, ch2 = at(min(1.0, s + 2e-3), details=False)
         binding = [n for k, n in enumerate(CONSTRAINTS) if (ch2.margins[:, k] < 0).any()]
     tol = dict(BINDING_TOL)
     tol["force"] *= geom.actuator.max_force / safety_factor

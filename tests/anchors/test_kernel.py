@@ -1,0 +1,136 @@
+"""The compiled kernel (anchors/kernel.py) against the numpy path it replaces and against the
+kinematics engine: same margins, Jacobians, statics and force capacities to rounding, for both
+trunk models it knows, with a stiffness load, on infeasible layouts and at a singular pose."""
+import numpy as np
+import pytest
+
+from brace_design.actuators import get_actuator
+from brace_design.anchors.fast import ModuleProblem
+from brace_design.anchors.layout import Layout, LayoutOptions
+from brace_design.anchors.optimise import _encode_design, baseline_for, build_design
+from brace_design.anchors.requirements import (MODULE_RINGS, Requirements, RingSurrogate,
+                                               module_wrenches, trunk_distance)
+from brace_design.anchors.verify import check_poses
+from brace_design.examples import girl_158_rings
+from brace_design.model import CorrectiveLoad, TaskSpace
+from brace_design.scans.distance import TrunkDistanceField
+
+RINGS = girl_158_rings()
+ACT = get_actuator("L16-50-150")
+TASKS = {"lower": TaskSpace(), "upper": TaskSpace()}
+ACTS = {"lower": ACT, "upper": ACT}
+
+
+def _grid_field(spacing=0.004, shrink=0.03) -> TrunkDistanceField:
+    """A grid field sampled from the ring surrogate, on a box that stops short of the leg reach
+    in x and z (``shrink`` m), so queries outside the box are exercised too."""
+    sur = trunk_distance(RINGS)
+    zs = sur.zs
+    lo = np.array([-0.20, -0.16, zs[0] - 0.02])
+    hi = np.array([0.20 - shrink, 0.16, zs[-1] + 0.02 - shrink])
+    axes = [np.arange(lo[i], hi[i] + 1e-12, spacing) for i in range(3)]
+    G = np.stack(np.meshgrid(*axes, indexing="ij"), -1)
+    return TrunkDistanceField(values=sur(G).astype(np.float32), origin=lo, spacing=spacing)
+
+
+def _layouts(n_near=6, n_random=10, seed=3):
+    """Design vectors near the tuned baseline (mostly feasible) and uniform in the bounds (mostly
+    not), so both sides of every constraint are compared."""
+    rng = np.random.default_rng(seed)
+    lay = Layout(RINGS, LayoutOptions(), Requirements())
+    bd, _ = baseline_for(RINGS, ACTS, TASKS, CorrectiveLoad(), Requirements())
+    x0 = _encode_design(lay, bd)
+    span = lay.upper_bounds - lay.lower_bounds
+    near = np.clip(x0 + rng.normal(0, 0.05, (n_near, lay.dim)) * span, lay.lower_bounds, lay.upper_bounds)
+    far = rng.uniform(lay.lower_bounds, lay.upper_bounds, (n_random, lay.dim))
+    return lay, np.concatenate([near, far])
+
+
+def _compare(prob: ModuleProblem, A, B):
+    raw_k, J_k, ok_k, tau_k, cap_k = prob._raw_kernel(A, B)
+    raw_n, J_n, ok_n, tau_n, cap_n = prob._raw_numpy(A, B)
+    assert np.array_equal(ok_k, ok_n)
+    # stroke, bend, leg-leg, torso: the same formulas in double precision (bend: arccos near 0
+    # turns a 1e-16 rounding of the cosine into ~2e-8 rad; the torso grid holds float32, which
+    # scipy's interpolation returns as float32: ~1e-9 m)
+    for k, atol in ((0, 1e-12), (1, 1e-7), (2, 1e-12), (3, 2e-8)):
+        assert np.allclose(raw_k[..., k], raw_n[..., k], rtol=0, atol=atol), k
+    assert np.allclose(J_k, J_n, rtol=0, atol=1e-12)
+    ok = ok_n
+    # statics: Gauss-Jordan here vs LAPACK there; near-singular poses amplify rounding
+    assert np.allclose(tau_k[ok], tau_n[ok], rtol=1e-7, atol=1e-9)
+    assert np.allclose(cap_k[ok], cap_n[ok], rtol=1e-7, atol=1e-9)
+    assert np.isinf(tau_k[~ok]).all() and (cap_k[~ok] == 0).all()
+    assert np.isinf(raw_k[..., 5]).all() and np.isinf(raw_n[..., 5]).all()   # band not enforced
+    return raw_k
+
+
+@pytest.mark.parametrize("trunk_kind", ["grid", "rings"])
+def test_kernel_matches_the_numpy_path(trunk_kind):
+    trunk = _grid_field() if trunk_kind == "grid" else trunk_distance(RINGS)
+    lay, X = _layouts()
+    dec = lay.decode(X)
+    load = CorrectiveLoad(stiffness=np.diag([300.0, 300, 200, 5, 5, 5]))
+    w = module_wrenches(RINGS, load)
+    sides = np.zeros((2, 5), bool)      # (passes, fails) seen per constraint
+    for m in ("lower", "upper"):
+        prob = ModuleProblem(RINGS, m, ACT, TASKS[m], w[m], Requirements(), trunk,
+                             stiffness=load.stiffness, n_dirs=16).with_safety(load.safety_factor)
+        assert prob.path == "kernel"
+        A, B = dec.anchors[m]
+        raw = _compare(prob, A, B)
+        sides[0] |= (raw[..., :5] >= 0).any(axis=(0, 1))
+        sides[1] |= (raw[..., :5] < 0).any(axis=(0, 1))
+    # the comparison covered both sides of every constraint
+    assert sides.all(), sides
+
+
+def test_kernel_path_agrees_with_the_kinematics_engine():
+    """The kernel (not the numpy path) against ``verify.check_poses``: the engine's own legs,
+    Jacobian, statics and interference code, with the scan-like grid field as the trunk."""
+    field = _grid_field()
+    req = Requirements(surface_distance=field, min_inv_kappa=0.05)
+    lay, X = _layouts(n_near=4, n_random=2)
+    load = CorrectiveLoad()
+    w = module_wrenches(RINGS, load)
+    for x in X:
+        d = build_design(RINGS, lay, x, ACTS, TASKS, load, req)
+        for m in ("lower", "upper"):
+            prob = ModuleProblem(RINGS, m, ACT, TaskSpace(), w[m], req, field,
+                                 leg_points=21).with_safety(load.safety_factor)
+            assert prob.path == "kernel"
+            A, B = lay.decode(x[None]).anchors[m]
+            r = prob.evaluate(A, B)
+            ch = check_poses(d.module(m), prob.q, req, field, w[m], load.safety_factor,
+                             T_lower_P=RINGS[MODULE_RINGS[m][0]].T_PR)
+            for k in (0, 1, 2, 4):
+                assert np.allclose(r.raw[0, :, k], ch.margins[:, k], rtol=1e-6, atol=1e-7), k
+            assert np.allclose(r.raw[0, :, 3], ch.margins[:, 3], atol=1e-8)
+            assert np.allclose(r.raw[0, :, 6], ch.margins[:, 6], atol=1e-8)
+            assert np.allclose(r.force_cap[0], ch.force_cap, rtol=1e-6)
+
+
+def test_singular_pose_is_flagged_like_the_numpy_path():
+    # all six legs vertical through one vertical plane: J's moment columns are rank-deficient
+    prob = ModuleProblem(RINGS, "lower", ACT, TaskSpace(kind="poses", poses=np.zeros((1, 6))),
+                         np.array([76.0, 0, 0, 0, 0, 2.0]), Requirements(), trunk_distance(RINGS))
+    assert prob.path == "kernel"
+    B = np.zeros((1, 6, 3))
+    B[0, :, 0] = np.linspace(-0.1, 0.1, 6)          # upper ring frame, on its x axis
+    R_h, p_h = prob.T_home[:3, :3], prob.T_home[:3, 3]
+    A = (p_h + B @ R_h.T) - R_h[:, 2] * 0.17         # each leg 170 mm along the upper ring's z
+    raw_k, _, ok_k, tau_k, cap_k = prob._raw_kernel(A, B)
+    raw_n, _, ok_n, tau_n, cap_n = prob._raw_numpy(A, B)
+    assert not ok_k[0, 0] and not ok_n[0, 0]
+    assert np.isinf(tau_k[0, 0]) and np.isinf(tau_n[0, 0]) and cap_k[0, 0] == cap_n[0, 0] == 0.0
+    assert raw_k[0, 0, 4] == raw_n[0, 0, 4] == -np.inf
+
+
+def test_numpy_path_runs_where_the_kernel_cannot():
+    w = module_wrenches(RINGS, CorrectiveLoad())["lower"]
+    sur = trunk_distance(RINGS)
+    assert isinstance(sur, RingSurrogate)
+    custom = ModuleProblem(RINGS, "lower", ACT, TaskSpace(), w, Requirements(), lambda p: sur(p))
+    assert custom.path == "numpy"
+    band = ModuleProblem(RINGS, "lower", ACT, TaskSpace(), w, Requirements(band_margin=0.002), sur)
+    assert band.path == "numpy"
