@@ -103,6 +103,9 @@ def test_legs_turn_red_exactly_when_they_leave_the_stroke(design, module, axis):
     d = np.zeros(6)
     d[axis] = 0.01 if axis < 3 else np.deg2rad(1.0)
     lo, hi = _first_stroke_exit(design, module, d)
+    # step 1e-9 (relative; ~1e-12 m of leg length) off the bisected edge: there the viewer's and
+    # the module's IK may round to opposite sides (seen on an AMD EPYC, not on a Xeon)
+    lo, hi = lo * (1 - 1e-9), hi * (1 + 1e-9)
     qs = {"lower": None, "upper": None}
     colours = {}
     for s in (lo, hi):
