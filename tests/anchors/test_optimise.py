@@ -181,3 +181,33 @@ def test_conditioning_floor_holds_on_the_dense_set():
     assert checked >= 1
     with pytest.raises(DesignError, match="min 1/kappa must be in"):
         Requirements(min_inv_kappa=1.5).check()
+
+
+def test_conditioning_floor_binds_in_the_verification(planted):
+    """A floor the free optimum breaks at the edge of its task space but not at the centre (half
+    way between its centre and worst 1/kappa) must cut the verified scale below 1, name
+    conditioning as binding, and hold at every dense pose of the scale it reports. This is the
+    floor the end-to-end test above cannot make bind on circles (their 1/kappa stays >= 0.5)."""
+    from brace_design.anchors.verify import verify_module
+    rings = planted.rings
+    w = module_wrenches(rings, planted.load)
+    for m in MODULES:
+        g = planted.module(m)
+        t = planted.task(m)
+        T_lo = rings[{"lower": "pelvic", "upper": "mid"}[m]].T_PR
+        free = check_poses(g, dense_samples(t, seed=1), PLANTED_REQ, thin_trunk, w[m], 1.5,
+                           T_lower_P=T_lo)
+        centre = check_poses(g, np.asarray(t.centre)[None], PLANTED_REQ, thin_trunk, w[m], 1.5,
+                             T_lower_P=T_lo)
+        k = 0.5 * (free.inv_kappa.min() + centre.inv_kappa[0])
+        assert free.inv_kappa.min() < k < centre.inv_kappa[0]
+        req = Requirements(keepouts=(), surface_distance=thin_trunk, min_inv_kappa=float(k))
+        v = verify_module(g, t, req, thin_trunk, w[m], 1.5, claimed_scale=1.0, T_lower_P=T_lo)
+        assert v.failures and v.failures[0][0] == "conditioning"
+        assert 0.0 < v.scale < 1.0 and "conditioning" in v.binding, (m, v.scale, v.binding)
+        assert v.checks.inv_kappa.min() >= k
+        # just above the reported scale some dense pose breaks the floor
+        c = np.asarray(t.centre)
+        q = c + (dense_samples(t, seed=1) - c) * min(1.0, v.scale + 1.0 / 64)
+        above = check_poses(g, q, req, thin_trunk, w[m], 1.5, T_lower_P=T_lo)
+        assert above.inv_kappa.min() < k
