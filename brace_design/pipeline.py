@@ -204,6 +204,14 @@ def _checks(ctx: dict, res: PipelineResult) -> list[Check]:
                 checks.append(Check(f"{m} module conditioning", bool(ik > 0.02),
                                     f"worst-case 1/kappa(J_h) {ik:.3f} over the task space "
                                     "(0 = singular, 1 = isotropic; 0.02 is the floor used here)"))
+    if design is not None:
+        cm = design.metrics.get("cross.min_leg_leg_margin_m")
+        if cm is not None:
+            req_mm = design.provenance.get("requirements", {}).get("leg_margin_m", 0.003) * 1e3
+            checks.append(Check("legs of the two modules", bool(cm >= 0),
+                                f"closest lower-module and upper-module actuator bodies {req_mm + cm * 1e3:.1f} mm "
+                                f"apart (required {req_mm:.0f} mm), over every pair of their poses "
+                                "on the task-space boundaries at the reached scales"))
     parts = ctx.get("export")
     if parts is not None:
         checks.append(Check("printable parts", True,

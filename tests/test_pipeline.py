@@ -38,6 +38,10 @@ def test_every_stage_writes_its_folder_and_the_report(short_run):
         c = next(c for c in doc["checks"] if c["name"] == f"{m} module task space")
         assert c["passed"] == (design["metrics"][f"{m}.scale"] >= 1.0)
         assert f"{100 * design['metrics'][f'{m}.scale']:.0f}%" in c["detail"]
+    # the two modules' legs near the shared middle ring: the design's own engine-checked figure
+    c = next(c for c in doc["checks"] if c["name"] == "legs of the two modules")
+    cm = design["metrics"]["cross.min_leg_leg_margin_m"]
+    assert c["passed"] == (cm >= 0) and f"{3 + cm * 1e3:.1f} mm apart" in c["detail"]
 
 
 def test_a_failing_stage_keeps_the_finished_ones(tmp_path, monkeypatch):

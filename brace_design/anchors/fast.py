@@ -313,6 +313,63 @@ class ModuleProblem:
         return np.where(h[:, 0] < 0, h[:, 0], S)
 
 
+class CrossProblem:
+    """Leg-leg clearance between the lower and the upper module in the search (they share the
+    middle ring and move independently; the engine's check is
+    ``kinematics.interference.cross_module_leg_distances``, run on the final design by
+    ``optimise.cross_module_check``). Here, per candidate: every pair of a lower and an upper pose
+    among each module's task centre and its first ``n_rays`` rays (the axis extremes) at the
+    candidate's own scale of that module, all 36 leg pairs, in the middle ring frame.
+
+    probs: the two :class:`ModuleProblem` s. :meth:`scale_factor` turns the margins into the
+    factor on both modules' scales the search may claim (the module scale's linear-interpolation
+    rule, between the centre pair and the pairs at the reached scales)."""
+
+    def __init__(self, probs: dict, n_rays: int = 12):
+        lo, up = probs["lower"], probs["upper"]
+        self.probs = probs
+        self.rays = {m: np.concatenate([np.zeros((1, 6)), p.rays[:n_rays]]) for m, p in probs.items()}
+        self.need = 0.5 * (lo.act.body_diameter + up.act.body_diameter) + lo.req.leg_margin
+        self.search_margin = max(lo.search_margin, up.search_margin)
+
+    def margins(self, A_l, B_l, A_u, B_u, S_l, S_u) -> np.ndarray:
+        """(P,) smallest axis distance - both body radii - leg margin (m), over the pose pairs
+        at scales S_l, S_u (P,) (clipped to [0, 1]); A_*/B_* (P, 6, 3) as in
+        :meth:`ModuleProblem.evaluate`."""
+        lo, up = self.probs["lower"], self.probs["upper"]
+        q_l = lo.centre + np.clip(S_l, 0, 1)[:, None, None] * self.rays["lower"][None]   # (P, K, 6)
+        q_u = up.centre + np.clip(S_u, 0, 1)[:, None, None] * self.rays["upper"][None]
+        T_l = displaced_pose(lo.T_home, q_l)                    # middle ring in the pelvic frame
+        T_u = displaced_pose(up.T_home, q_u)                    # upper ring in the middle frame
+        R, p = T_l[..., :3, :3], T_l[..., :3, 3]
+        # lower legs in the middle ring frame: base joints R^T (A - p), platform joints B
+        A_M = np.einsum("pkji,pknj->pkni", R, A_l[:, None] - p[:, :, None])           # (P, K, 6, 3)
+        l_lo = B_l[:, None] - A_M
+        u_lo = l_lo / np.linalg.norm(l_lo, axis=-1, keepdims=True)
+        S1, E1 = A_M + lo.trim * u_lo, B_l[:, None] - lo.trim * u_lo
+        tip = np.einsum("pkij,pnj->pkni", T_u[..., :3, :3], B_u) + T_u[:, :, None, :3, 3]
+        l_up = tip - A_u[:, None]
+        u_up = l_up / np.linalg.norm(l_up, axis=-1, keepdims=True)
+        S2, E2 = A_u[:, None] + up.trim * u_up, tip - up.trim * u_up
+        from . import kernel
+
+        d = np.empty(len(S1))
+        kernel.cross_min_distance(*(np.ascontiguousarray(x) for x in (S1, E1, S2, E2)), d)
+        return d - self.need
+
+    def scale_factor(self, A_l, B_l, A_u, B_u, S_l, S_u) -> np.ndarray:
+        """(P,) factor in [0, 1] on both scales so the pose pairs keep the margin plus the
+        search margin, or the (negative) normalised margin when even the centre pair fails."""
+        m1 = self.margins(A_l, B_l, A_u, B_u, S_l, S_u) - self.search_margin
+        out = np.ones(len(m1))
+        bad = m1 < 0
+        if bad.any():
+            z = np.zeros(int(bad.sum()))
+            m0 = self.margins(A_l[bad], B_l[bad], A_u[bad], B_u[bad], z, z) - self.search_margin
+            out[bad] = np.where(m0 < 0, m0 / _LENGTH_NORM, m0 / np.maximum(m0 - m1[bad], 1e-300))
+        return out
+
+
 def objective_terms(prob: ModuleProblem, A: np.ndarray, B: np.ndarray) -> dict:
     """(P,) scale, worst 1/kappa, mean 1/kappa and worst force capacity over poses with t <= scale."""
     # the margins do not depend on 1/kappa, so the scale is known before it; 1/kappa is needed

@@ -274,3 +274,23 @@ def evaluate_module(A, B, R, p, Rq, R_home, p_home, R_lo, p_lo, frac, pairs,
             tau_max[ip, n] = tmax
             raw[ip, n, 4] = F_allow - tmax
             fcap[ip, n] = max_force / rowF if rowF > 0 else 0.0
+
+
+@njit(cache=True, nogil=True)
+def cross_min_distance(S1, E1, S2, E2, out):
+    """out[p] = smallest distance between any segment S1[p, a, i]-E1[p, a, i] and any segment
+    S2[p, b, j]-E2[p, b, j]; S1, E1 (P, K1, 6, 3), S2, E2 (P, K2, 6, 3) (m): the lower module's
+    bodies at K1 poses and the upper module's at K2, in the middle ring frame
+    (``fast.CrossProblem``)."""
+    P, K1, n1 = S1.shape[0], S1.shape[1], S1.shape[2]
+    K2, n2 = S2.shape[1], S2.shape[2]
+    for p in range(P):
+        best = np.inf
+        for a in range(K1):
+            for b in range(K2):
+                for i in range(n1):
+                    for j in range(n2):
+                        d = _segment_distance(S1[p, a, i], E1[p, a, i], S2[p, b, j], E2[p, b, j])
+                        if d < best:
+                            best = d
+        out[p] = best

@@ -33,7 +33,7 @@ from ..errors import DesignError
 from ..model import (ActuatorSpec, BraceDesign, CorrectiveLoad, ModuleGeometry, Mount, MountJoint,
                      RingSet, TaskSpace)
 from .baseline import symmetric_design
-from .fast import ModuleProblem, evaluate_chunked, objective_terms
+from .fast import CrossProblem, ModuleProblem, evaluate_chunked, objective_terms
 from .layout import Layout, LayoutOptions
 from .requirements import (MODULE_RINGS, Requirements, bands_near, module_wrenches,
                            torso_model_record, trunk_distance)
@@ -67,10 +67,19 @@ class SearchProblem:
                                        stiffness=load.stiffness, n_dirs=n_dirs, t_grid=t_grid,
                                        seed=seed, extra_rays=(extra_rays or {}).get(m)
                                        ).with_safety(load.safety_factor) for m in MODULES}
+        # the cross-module clearance is a search constraint only with separate middle mounts:
+        # there the search pushes the two modules' middle joints past each other (on the
+        # example, a separate layout without it ended 14.7 mm into the other module's legs),
+        # while a shared mount keeps them on one part, the upper >= joint_gap above (23 mm to
+        # spare on the example) and the pose pairs would cost ~50 % more time. Every design's
+        # clearance is checked by the engine afterwards either way (cross_module_check).
+        self.cross = None if layout.opt.shared_mid else CrossProblem(self.probs)
         self.n_evals = 0
 
-    def _raw_terms(self, X: np.ndarray) -> tuple[np.ndarray, dict]:
-        """(P, D) -> (mount spacing margin (P,) m, {module: fast-path terms (P,)})."""
+    def _raw_terms(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict]:
+        """(P, D) -> (mount spacing margin (P,) m, cross-module scale factor (P,)
+        (``fast.CrossProblem.scale_factor``; 1 with shared middle mounts), {module: fast-path
+        terms (P,)})."""
         X = np.atleast_2d(X)
         dec = self.layout.decode(X)
         out = {}
@@ -79,22 +88,36 @@ class SearchProblem:
             parts = evaluate_chunked(lambda s: objective_terms(prob, A[s], B[s]), len(X), self.chunk,
                                      self.threads)
             out[m] = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        cross = np.ones(len(X))
+        if self.cross is not None:
+            (A_l, B_l), (A_u, B_u) = dec.anchors["lower"], dec.anchors["upper"]
+            S_l, S_u = out["lower"]["scale"], out["upper"]["scale"]
+            cross = np.concatenate(evaluate_chunked(
+                lambda s: self.cross.scale_factor(A_l[s], B_l[s], A_u[s], B_u[s], S_l[s], S_u[s]),
+                len(X), self.chunk, self.threads))
         self.n_evals += len(X)
-        return self.layout.spacing_margin(dec), out
+        return self.layout.spacing_margin(dec), cross, out
 
     def terms(self, X: np.ndarray) -> dict:
-        """(P, D) -> {module: {term: (P,)}} with spacing folded into the scale."""
-        spacing, out = self._raw_terms(X)
+        """(P, D) -> {module: {term: (P,)}} with spacing and the cross-module clearance folded
+        into the scale (a cross-module clash shrinks both modules' scales by the same factor;
+        the secondary terms stay those of the module's own scale, a small optimism the dense
+        verification and ``cross_module_check`` correct)."""
+        spacing, cross, out = self._raw_terms(X)
         for m, t in out.items():
-            t["scale"] = np.where(spacing < 0, np.minimum(t["scale"], spacing / 0.02), t["scale"])
+            S = t["scale"]
+            S = np.where(cross < 0, np.minimum(S, cross), np.where(S > 0, S * cross, S))
+            t["scale"] = np.where(spacing < 0, np.minimum(S, spacing / 0.02), S)
             t["force_cap"] = t["force_cap"] / self.probs[m].act.max_force
         return out
 
     def violation(self, X: np.ndarray) -> np.ndarray:
         """(P, D) -> (P,) sum of squared normalised constraint violations at the task centres
-        (both modules) and of the mount spacing; 0 when both centres are feasible."""
-        spacing, out = self._raw_terms(X)
-        return np.minimum(spacing / 0.02, 0.0) ** 2 + sum(t["violation"] for t in out.values())
+        (both modules, the cross-module centre pair) and of the mount spacing; 0 when both
+        centres are feasible."""
+        spacing, cross, out = self._raw_terms(X)
+        return (np.minimum(spacing / 0.02, 0.0) ** 2 + np.minimum(cross, 0.0) ** 2
+                + sum(t["violation"] for t in out.values()))
 
     def value(self, X: np.ndarray) -> np.ndarray:
         """(P, D) -> (P,) objective to *minimise* (minus the summed module values)."""
@@ -544,6 +567,38 @@ def _run_search(rings, layout, actuators, tasks, load, req, objective, seed, bud
     return x, res, history, polish_info, fine
 
 
+def _separate_starts(rings, lay: Layout, actuators, tasks, load, req, objective, seed, budget,
+                     threads, base_starts: list) -> list[np.ndarray]:
+    """Starts for separate middle-ring mounts from the shared-mount optimum. A shared layout is a
+    separate one whose two middle mounts of a leg sit at one angle, which the mount spacing
+    forbids, so one module's middle mount is moved along the ring by a mount width plus 2 mm:
+    two starts, the lower module's mount moved or the upper one's. The baseline starts alone are
+    poor here (the classic layout's middle-ring pairs of the two modules overlap): on the example
+    (seed 0) they reach an objective of 0.27; each of these starts alone 0.96 and 1.05, both with
+    the baseline starts 0.96 (the shared layout reaches 0.72). Costs one shared-mount search at
+    half the budget."""
+    shared = Layout(rings, dataclasses.replace(lay.opt, shared_mid=True), req)
+    base = [_encode_design(shared, d) for d in base_starts]
+    xs = _run_search(rings, shared, actuators, tasks, load, req, objective, seed, 0.5 * budget,
+                     threads, None, base, True)[0]
+    x = _encode_design(lay, build_design(rings, shared, xs, actuators, tasks, load, req))
+    if x is None:
+        return []
+    mid = lay.rings["mid"]
+    step = (req.limits.mount_width + 0.002) / (0.5 * (mid.a + mid.b))        # rad
+    amap = lay.maps["mid"]
+    out = []
+    for moved in ("lower", "upper"):
+        xm = x.copy()
+        for k, col in zip(lay.free_mounts, range(0, 3 * len(lay.free_mounts), 3)):
+            ring, leg, joints = lay.mounts[k]      # u, standoff, dz per mount when separate
+            if ring == "mid" and joints[0][0] == moved:
+                th = float(amap.theta(np.array([xm[col]]))[0])
+                xm[col] = amap.u(th - step if moved == "lower" else th + step)
+        out.append(np.clip(xm, lay.lower_bounds, lay.upper_bounds))
+    return out
+
+
 def optimise_anchors(rings: RingSet, actuator: ActuatorSpec | str | None = None,
                      task: TaskSpace | None = None, load: CorrectiveLoad | None = None, *,
                      task_upper: TaskSpace | None = None,
@@ -562,8 +617,9 @@ def optimise_anchors(rings: RingSet, actuator: ActuatorSpec | str | None = None,
     (default ``CorrectiveLoad()``). requirements: margins, keep-outs, mount limits, optional scan
     surface distance. layout: shared/separate middle mounts, symmetry, hole pitch. objective:
     ``"lex"``, ``"gci"`` or ``"force"`` (see module doc). seed: the run is deterministic for a seed.
-    budget: search effort (1.0 ~ 40 s on 2 cores for the example; evaluations scale with sqrt(budget), DE generations with budget).
-    threads: threads evaluating the population (numpy kernels release the GIL). progress:
+    budget: search effort (1.0 ~ 20 s on 2 cores for the example, with the compiled kernel
+    warm; evaluations scale with sqrt(budget), DE generations with budget).
+    threads: threads evaluating the population (the compiled kernel runs without the GIL). progress:
     ``callback(stage, done, total, best_value)``.
 
     Returns a BraceDesign whose ``metrics`` (SI, names with units) hold, per module, the verified
@@ -606,6 +662,9 @@ def optimise_anchors(rings: RingSet, actuator: ActuatorSpec | str | None = None,
         base_design, base_params, base_starts = baseline_and_starts(
             rings, actuators, tasks, load, req, objective, seed, SEARCH["n_starts"])
         x0 = [_encode_design(lay, d) for d in base_starts]
+        if not lay_opt.shared_mid:
+            x0 = _separate_starts(rings, lay, actuators, tasks, load, req, objective, seed,
+                                  budget, threads, base_starts) + x0
     x, res, history, polish_info, fine = _run_search(rings, lay, actuators, tasks, load, req,
                                                      objective, seed, budget, threads, progress, x0,
                                                      polish)
@@ -654,6 +713,8 @@ def optimise_anchors(rings: RingSet, actuator: ActuatorSpec | str | None = None,
                                {"constraint": n, "worst_margin_SI": w, "pose": p.tolist()}
                                for n, w, p in r.verification.failures],
                            "diagnosis": r.diagnosis}
+    cross = cross_module_check(design, {m: r.verification.scale for m, r in reports.items()}, req)
+    metrics["cross.min_leg_leg_margin_m"] = cross["margin_m"]
     # catalogue suggestions for modules short of scale 1
     if suggest_actuators:
         for m, r in reports.items():
@@ -670,6 +731,8 @@ def optimise_anchors(rings: RingSet, actuator: ActuatorSpec | str | None = None,
             for k, v in r.metrics.items():
                 metrics[f"baseline.{k}"] = v
             prov_modules[m]["baseline_binding"] = r.verification.binding
+        metrics["baseline.cross.min_leg_leg_margin_m"] = cross_module_check(
+            base_design, {m: r.verification.scale for m, r in base_reports.items()}, req)["margin_m"]
         for m in MODULES:
             for k in ("scale", "worst_inv_kappa", "gci", "min_force_capacity_N"):
                 b = metrics[f"baseline.{m}.{k}"]
@@ -705,6 +768,7 @@ def optimise_anchors(rings: RingSet, actuator: ActuatorSpec | str | None = None,
                    "de_best": -float(res.fun), "polish": polish_info, "repair": repair,
                    "history": [list(h) for h in history]},
         "modules": prov_modules,
+        "cross_module": cross,
         "baseline": base_params,
         "rings_source": rings.source,
     }
@@ -727,6 +791,33 @@ def _checks_at_scale(design: BraceDesign, m: str, req: Requirements, load: Corre
                      scale: float):
     """:func:`_module_checks` on the verification's dense set (the same seed) at ``scale``."""
     return _module_checks(design, m, req, load, _claimed_poses(design.module(m), design.task(m), scale))
+
+
+def cross_module_check(design: BraceDesign, scales: dict, req: Requirements,
+                       n_dirs: int = 16, seed: int = 1) -> dict:
+    """Clearance between the lower module's and the upper module's actuator bodies (they share
+    the middle ring and move independently), by the engine
+    (``kinematics.interference.cross_module_leg_distances``), over every pair of a lower and an
+    upper pose: each module's task centre and boundary rays (``sample_task_space`` with
+    ``n_dirs`` random directions, ~90 poses) at its verified scale ``scales[m]``. Margin = axis
+    distance - (both body radii + ``req.leg_margin``), as within a module. Returns
+    {"margin_m", "lower_pose", "upper_pose", "legs": (lower leg, upper leg), "pose_pairs"}."""
+    from ..kinematics.interference import cross_module_leg_distances
+    from ..kinematics.taskspace import displaced_pose, sample_task_space
+    q = {}
+    for m in MODULES:
+        task = design.task(m)
+        c = np.asarray(task.centre)
+        unit = sample_task_space(task.scaled(task.scale), n_boundary=n_dirs, n_interior=0, seed=seed)
+        q[m] = np.concatenate([c[None], c + (unit - c) * max(float(scales[m]), 0.0)])
+    lo, up = design.module("lower"), design.module("upper")
+    d, pair = cross_module_leg_distances(lo, up, displaced_pose(lo.T_home, q["lower"]),
+                                         displaced_pose(up.T_home, q["upper"]))
+    need = 0.5 * (lo.actuator.body_diameter + up.actuator.body_diameter) + req.leg_margin
+    i, j = np.unravel_index(int(np.argmin(d)), d.shape)
+    return {"margin_m": float(d[i, j] - need), "lower_pose": q["lower"][i].tolist(),
+            "upper_pose": q["upper"][j].tolist(), "legs": [int(pair[i, j, 0]), int(pair[i, j, 1])],
+            "pose_pairs": int(d.size)}
 
 
 def _fast_scales(design: BraceDesign, req: Requirements, load: CorrectiveLoad, seed: int) -> dict:

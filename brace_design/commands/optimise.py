@@ -57,6 +57,11 @@ def metrics_table(design) -> str:
             lines.append(f"{'worst 1/kappa at the baseline scale':38s} {mod:6s} {k_eq:9.3f} {kb:9.3f} "
                          f"{k_eq / kb if kb > 0 else float('inf'):7.2f}"
                          + ("" if feas else "  (baseline violates a constraint even there)"))
+    cm = m.get("cross.min_leg_leg_margin_m")
+    if cm is not None:
+        cb = m.get("baseline.cross.min_leg_leg_margin_m")
+        lines.append(f"{'leg-leg clearance between modules (mm)':38s} {'both':6s} {cm * 1e3:9.1f} "
+                     f"{(f'{cb * 1e3:.1f}' if cb is not None else '-'):>9s} {'-':>7s}")
     prov = design.provenance.get("modules", {})
     for mod in ("lower", "upper"):
         p = prov.get(mod, {})

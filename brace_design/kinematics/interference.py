@@ -31,6 +31,7 @@ from .pose import as_matrix
 from .stewart import leg_state
 
 __all__ = ["LEG_PAIRS", "segment_distance", "leg_segments", "leg_leg_distances",
+           "cross_module_leg_distances",
            "leg_torso_clearance", "segment_band_distance", "leg_band_clearance",
            "joint_bend_angles", "InterferenceReport", "check_interference"]
 
@@ -85,6 +86,32 @@ def leg_leg_distances(geometry: ModuleGeometry, T: np.ndarray, trim: float | Non
     S, E = leg_segments(geometry, T, trim)
     i, j = np.array(LEG_PAIRS).T
     return segment_distance(S[..., i, :], E[..., i, :], S[..., j, :], E[..., j, :])
+
+
+def cross_module_leg_distances(lower: ModuleGeometry, upper: ModuleGeometry, T_lower: np.ndarray,
+                               T_upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Axis-to-axis minimum distances (m) between every body of the lower module and every body
+    of the upper module, for every pair of module poses: the two modules share the middle ring
+    and move independently, so near it a lower leg and an upper leg can meet (mainly when the
+    middle-ring mounts are separate parts, or a joint is offset past its neighbour's height).
+
+    T_lower: (Nl, 4, 4) or (Nl, 6) poses of the middle ring in the pelvic ring frame (the lower
+    module's pose); T_upper: (Nu, 4, 4) or (Nu, 6) poses of the upper ring in the middle ring
+    frame. Bodies as in :func:`leg_segments` (each module's own trim). Everything is compared in
+    the middle ring frame. Returns (d (Nl, Nu) smallest distance over the 36 leg pairs,
+    pair (Nl, Nu, 2) the (lower leg, upper leg) indices where it occurs)."""
+    Tl = as_matrix(T_lower)
+    S_l, E_l = leg_segments(lower, Tl)                       # pelvic frame, (Nl, 6, 3)
+    R, t = Tl[:, :3, :3], Tl[:, :3, 3]
+    # p_M = R^T (p_P - t): the lower module's bodies in the middle ring frame
+    S_l = np.einsum("nji,nkj->nki", R, S_l - t[:, None])
+    E_l = np.einsum("nji,nkj->nki", R, E_l - t[:, None])
+    S_u, E_u = leg_segments(upper, as_matrix(T_upper))        # middle ring frame, (Nu, 6, 3)
+    d = segment_distance(S_l[:, None, :, None], E_l[:, None, :, None],
+                         S_u[None, :, None, :], E_u[None, :, None, :])   # (Nl, Nu, 6, 6)
+    flat = d.reshape(d.shape[0], d.shape[1], 36)
+    k = flat.argmin(-1)
+    return flat.min(-1), np.stack([k // 6, k % 6], axis=-1)
 
 
 def leg_torso_clearance(geometry: ModuleGeometry, T: np.ndarray, T_P_lower: np.ndarray,

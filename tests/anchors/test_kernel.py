@@ -134,3 +134,36 @@ def test_numpy_path_runs_where_the_kernel_cannot():
     assert custom.path == "numpy"
     band = ModuleProblem(RINGS, "lower", ACT, TaskSpace(), w, Requirements(band_margin=0.002), sur)
     assert band.path == "numpy"
+
+
+def test_search_cross_module_clearance_matches_the_engine():
+    """fast.CrossProblem (kernel pair loop) against kinematics.interference's
+    cross_module_leg_distances on the same pose pairs, for separate middle mounts."""
+    from brace_design.anchors.fast import CrossProblem
+    from brace_design.kinematics.interference import cross_module_leg_distances
+    from brace_design.kinematics.taskspace import displaced_pose
+    rng = np.random.default_rng(5)
+    req = Requirements()
+    lay = Layout(RINGS, LayoutOptions(shared_mid=False), req)
+    X = rng.uniform(lay.lower_bounds, lay.upper_bounds, (6, lay.dim))
+    dec = lay.decode(X)
+    load = CorrectiveLoad()
+    w = module_wrenches(RINGS, load)
+    probs = {m: ModuleProblem(RINGS, m, ACT, TASKS[m], w[m], req, trunk_distance(RINGS))
+             for m in ("lower", "upper")}
+    cp = CrossProblem(probs)
+    S_l, S_u = rng.uniform(0, 1, 6), rng.uniform(0, 1, 6)
+    got = cp.margins(*dec.anchors["lower"], *dec.anchors["upper"], S_l, S_u)
+    for i in range(6):
+        d = build_design(RINGS, lay, X[i], ACTS, TASKS, load, req)
+        lo, up = d.module("lower"), d.module("upper")
+        ql = probs["lower"].centre + S_l[i] * cp.rays["lower"]
+        qu = probs["upper"].centre + S_u[i] * cp.rays["upper"]
+        ref, _ = cross_module_leg_distances(lo, up, displaced_pose(lo.T_home, ql),
+                                            displaced_pose(up.T_home, qu))
+        assert got[i] == pytest.approx(ref.min() - cp.need, abs=1e-12)
+    # the scale factor: 1 where the pairs clear, the linear-interpolation factor where only the
+    # reached scales clash, the normalised centre margin where even the centres clash
+    f = cp.scale_factor(*dec.anchors["lower"], *dec.anchors["upper"], S_l, S_u)
+    ok = got - cp.search_margin >= 0
+    assert (f[ok] == 1.0).all() and (f[~ok] < 1.0).all()

@@ -211,3 +211,28 @@ def test_conditioning_floor_binds_in_the_verification(planted):
         q = c + (dense_samples(t, seed=1) - c) * min(1.0, v.scale + 1.0 / 64)
         above = check_poses(g, q, req, thin_trunk, w[m], 1.5, T_lower_P=T_lo)
         assert above.inv_kappa.min() < k
+
+
+def test_separate_mounts_start_from_the_shared_optimum_and_keep_the_modules_apart():
+    """24 separate parts on the short trunk: 24 mounts, the two modules' middle-ring mounts at
+    least a mount width apart, the cross-module clearance (engine, every pose pair) kept, and at
+    least the objective of the same search started from the baseline alone (the old way)."""
+    from brace_design.anchors import optimise as O
+    from brace_design.anchors.layout import LayoutOptions
+    rings = girl_158_rings()
+    lay = LayoutOptions(shared_mid=False)
+    d = optimise_anchors(rings, seed=0, budget=0.1, layout=lay, suggest_actuators=False)
+    assert len(d.mounts) == 24
+    assert d.metrics["cross.min_leg_leg_margin_m"] >= 0.0, d.provenance["cross_module"]
+    mids = [m for m in d.mounts if m.ring == "mid"]
+    assert len(mids) == 12
+    pts = np.array([rings["mid"].point(m.theta, 0.0, 0.0)[:2] for m in mids])   # as Layout.spacing_margin
+    dist = np.linalg.norm(pts[:, None] - pts[None], axis=-1) + np.eye(12)
+    assert dist.min() >= Requirements().limits.mount_width - 1e-6
+    old = O._separate_starts
+    try:
+        O._separate_starts = lambda *a, **k: []
+        d0 = optimise_anchors(rings, seed=0, budget=0.1, layout=lay, suggest_actuators=False)
+    finally:
+        O._separate_starts = old
+    assert _objective(d) >= _objective(d0) - 1e-9, (_objective(d), _objective(d0))

@@ -88,3 +88,55 @@ def test_torso_clearance_with_an_analytic_cylinder(design):
         check_interference(g, g.T_home, surface_distance=sdf)
     with pytest.raises(ValueError, match="NaN"):
         leg_torso_clearance(g, g.T_home[None], np.eye(4), lambda P: np.full(len(P), np.nan))
+
+
+def _to_mid_frame_brute(design, q_lo, q_up, n=201):
+    """Independent route to the lower/upper body distance: sample every body densely, carry the
+    lower module's points through the *inverse of the 4x4 pose matrix* (np.linalg.inv, not the
+    transpose rule the code uses) into the middle ring frame, nearest points by brute force."""
+    lo, up = design.lower, design.upper
+    Tl = displaced_pose(lo.T_home, q_lo)
+    Tu = displaced_pose(up.T_home, q_up)
+    S, E = leg_segments(lo, Tl[None])
+    t = np.linspace(0, 1, n)[:, None]
+    X = np.concatenate([S[0, i] + t * (E[0, i] - S[0, i]) for i in range(6)])
+    X = (np.hstack([X, np.ones((len(X), 1))]) @ np.linalg.inv(Tl).T)[:, :3]
+    S2, E2 = leg_segments(up, Tu[None])
+    Y = np.concatenate([S2[0, j] + t * (E2[0, j] - S2[0, j]) for j in range(6)])
+    return np.min(np.linalg.norm(X[:, None] - Y[None], axis=-1))
+
+
+def test_cross_module_distances_vs_brute_force(design, rng):
+    from brace_design.kinematics.interference import cross_module_leg_distances
+    q_lo, q_up = random_q(rng, 3), random_q(rng, 4)
+    d, pair = cross_module_leg_distances(design.lower, design.upper,
+                                         displaced_pose(design.lower.T_home, q_lo),
+                                         displaced_pose(design.upper.T_home, q_up))
+    assert d.shape == (3, 4) and pair.shape == (3, 4, 2)
+    for a in range(3):
+        for b in range(4):
+            ref = _to_mid_frame_brute(design, q_lo[a], q_up[b])
+            assert ref - 1e-3 <= d[a, b] <= ref + 1e-12, (a, b, d[a, b], ref)
+
+
+def test_cross_module_distance_sees_a_planted_crossing(design):
+    """Move one upper base joint down past the middle ring so its leg runs through a lower
+    leg's body: the distance must drop to ~0 and name that pair."""
+    from brace_design.kinematics.interference import cross_module_leg_distances
+    lo, up = design.lower, design.upper
+    home = np.zeros((1, 6))
+    Tl = displaced_pose(lo.T_home, home)
+    # a point on lower leg 2's body, 40 % of the way from its base, in the middle ring frame
+    S, E = leg_segments(lo, Tl)
+    p_P = S[0, 2] + 0.6 * (E[0, 2] - S[0, 2])
+    p_M = (np.linalg.inv(Tl[0]) @ np.append(p_P, 1.0))[:3]
+    # put upper leg 4's base joint so that its leg passes through p_M
+    b_M = up.T_home[:3, :3] @ np.asarray(up.p_platform[4]) + up.T_home[:3, 3]
+    a_new = p_M + (p_M - b_M) * 0.3          # beyond p_M, on the line from the platform joint
+    p_base = np.array(up.p_base, float)
+    p_base[4] = a_new
+    up2 = dataclasses.replace(up, p_base=p_base)
+    d, pair = cross_module_leg_distances(lo, up2, Tl, displaced_pose(up2.T_home, home))
+    assert d[0, 0] < 1e-9 and tuple(pair[0, 0]) == (2, 4)
+    d0, _ = cross_module_leg_distances(lo, up, Tl, displaced_pose(up.T_home, home))
+    assert d0[0, 0] > 0.02           # the symmetric design's modules are well apart
