@@ -723,7 +723,7 @@ def optimise_anchors(rings: RingSet, actuator: ActuatorSpec | str | None = None,
                     progress("catalogue", 0, 1, float("nan"))
                 prov_modules[m]["actuators_reaching_scale_1"] = suggest(
                     rings, m, actuators, tasks, load, req, lay_opt, objective, seed,
-                    budget=min(0.2, budget), threads=threads)
+                    budget=min(0.2, budget), threads=threads, starts=[x])
     if baseline:
         base_reports = _verify_design(base_design, req, load,
                                       _fast_scales(base_design, req, load, seed))
@@ -865,10 +865,14 @@ def _verify_design(design: BraceDesign, req: Requirements, load: CorrectiveLoad,
 
 
 def suggest(rings, module, actuators, tasks, load, req, lay_opt, objective, seed, budget=0.5,
-            threads=2) -> list[dict]:
+            threads=2, starts: list | None = None) -> list[dict]:
     """Catalogue actuators with which ``module`` reaches scale 1 (verified on the dense set):
     one short search per stroke/length family with its strongest gear, then every gear ratio of
-    the family is checked on that layout. Returns [{name, scale}] for all tried, best first."""
+    the family is checked on that layout. Returns [{name, scale}] for all tried, best first.
+    starts: design vectors the searches start from (``optimise_anchors`` passes its optimum, so
+    the design's own actuator family is never suggested below what the design reached; from a
+    Sobol start alone the short search found scale 0 for the upper module where the design had
+    0.6, with separate mounts on the example)."""
     fams: dict = {}
     for a in catalogue().values():
         fams.setdefault((a.closed_length, a.stroke, a.joint_extra, a.body_diameter), []).append(a)
@@ -884,7 +888,7 @@ def suggest(rings, module, actuators, tasks, load, req, lay_opt, objective, seed
             continue
         lay = Layout(rings, lay_opt, req)
         x, *_ , fine = _run_search(rings, lay, acts, tasks, load, req, objective, seed, budget, threads,
-                                   None, None, True)
+                                   None, starts, True)
         for a in fam:
             acts2 = dict(acts)
             acts2[module] = a
