@@ -122,6 +122,18 @@ def main() -> None:
         scales = ", ".join(f"{r[1].metrics[key]:.3f}" for r in runs)
         lines.append(f"{m} binding: {', '.join(med.provenance['modules'][m]['binding'])}; "
                      f"scales over seeds: {scales}")
+    # 24 separate parts instead of 18 (shared middle mounts): same rings, seed 0, budget 1
+    from brace_design.anchors.layout import LayoutOptions
+    t = time.perf_counter()
+    ds = optimise_anchors(rings, a.actuator, seed=0, budget=1.0, layout=LayoutOptions(shared_mid=False),
+                          **kw)
+    ts = time.perf_counter() - t
+    lines += ["", f"separate middle mounts (24 parts), seed 0, budget 1: {ts:.1f} s, objective "
+              f"{objective(ds):.4f} (shared, seed 0: {objective(runs[0][1]):.4f}); scales lower "
+              f"{ds.metrics['lower.scale']:.3f}, upper {ds.metrics['upper.scale']:.3f}; worst 1/kappa "
+              f"lower {ds.metrics['lower.worst_inv_kappa']:.3f}, upper "
+              f"{ds.metrics['upper.worst_inv_kappa']:.3f}; leg-leg clearance between the modules "
+              f"{ds.metrics['cross.min_leg_leg_margin_m'] * 1e3:+.1f} mm beyond the margin"]
     if not a.no_tall:
         import tempfile
         from brace_design.scans.synthetic import anthropometric_params, make_torso
