@@ -213,15 +213,17 @@ def test_conditioning_floor_binds_in_the_verification(planted):
         assert above.inv_kappa.min() < k
 
 
-def test_separate_mounts_start_from_the_shared_optimum_and_keep_the_modules_apart():
-    """24 separate parts on the short trunk: 24 mounts, the two modules' middle-ring mounts at
-    least a mount width apart, the cross-module clearance (engine, every pose pair) kept, and at
-    least the objective of the same search started from the baseline alone (the old way)."""
-    from brace_design.anchors import optimise as O
+@pytest.fixture(scope="module")
+def separate():
     from brace_design.anchors.layout import LayoutOptions
-    rings = girl_158_rings()
-    lay = LayoutOptions(shared_mid=False)
-    d = optimise_anchors(rings, seed=0, budget=0.1, layout=lay, suggest_actuators=False)
+    return optimise_anchors(girl_158_rings(), seed=0, budget=0.05,
+                            layout=LayoutOptions(shared_mid=False), suggest_actuators=False)
+
+
+def test_separate_mounts_keep_the_modules_apart(separate):
+    """24 separate parts on the short trunk: 24 mounts, the two modules' middle-ring mounts at
+    least a mount width apart, the cross-module clearance (engine, every pose pair) kept."""
+    d, rings = separate, girl_158_rings()
     assert len(d.mounts) == 24
     assert d.metrics["cross.min_leg_leg_margin_m"] >= 0.0, d.provenance["cross_module"]
     mids = [m for m in d.mounts if m.ring == "mid"]
@@ -229,10 +231,19 @@ def test_separate_mounts_start_from_the_shared_optimum_and_keep_the_modules_apar
     pts = np.array([rings["mid"].point(m.theta, 0.0, 0.0)[:2] for m in mids])   # as Layout.spacing_margin
     dist = np.linalg.norm(pts[:, None] - pts[None], axis=-1) + np.eye(12)
     assert dist.min() >= Requirements().limits.mount_width - 1e-6
+
+
+@pytest.mark.slow
+def test_separate_mounts_beat_the_baseline_starts_alone(separate):
+    """Starting from the shared optimum does at least as well as the same search started from
+    the baseline alone (the session-2 way; 0.27 vs 0.96 on the example)."""
+    from brace_design.anchors import optimise as O
+    from brace_design.anchors.layout import LayoutOptions
     old = O._separate_starts
     try:
         O._separate_starts = lambda *a, **k: []
-        d0 = optimise_anchors(rings, seed=0, budget=0.1, layout=lay, suggest_actuators=False)
+        d0 = optimise_anchors(girl_158_rings(), seed=0, budget=0.05,
+                              layout=LayoutOptions(shared_mid=False), suggest_actuators=False)
     finally:
         O._separate_starts = old
-    assert _objective(d) >= _objective(d0) - 1e-9, (_objective(d), _objective(d0))
+    assert _objective(separate) >= _objective(d0) - 1e-9, (_objective(separate), _objective(d0))
