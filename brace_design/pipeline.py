@@ -204,7 +204,6 @@ def _checks(ctx: dict, res: PipelineResult) -> list[Check]:
                 checks.append(Check(f"{m} module conditioning", bool(ik > 0.02),
                                     f"worst-case 1/kappa(J_h) {ik:.3f} over the task space "
                                     "(0 = singular, 1 = isotropic; 0.02 is the floor used here)"))
-    if design is not None:
         cm = design.metrics.get("cross.min_leg_leg_margin_m")
         if cm is not None:
             req_mm = design.provenance.get("requirements", {}).get("leg_margin_m", 0.003) * 1e3

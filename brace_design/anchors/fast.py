@@ -52,13 +52,21 @@ def segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndar
 _PAIRS = np.array([(i, j) for i in range(6) for j in range(i + 1, 6)])
 
 
+def _kernel():
+    """The compiled kernel module, imported on first use: importing numba costs ~0.3 s, which
+    modules that only need this one's constants (``verify``, the viewer) should not pay."""
+    from . import kernel
+    return kernel
+
+
 def _kernel_torso(trunk) -> tuple | None:
     """The trunk model as ``anchors.kernel.evaluate_module``'s torso arguments (kind, grid,
     origin, upper corner, spacing, zs, cx, cy, aa, bb), or None for a model it does not know
     (any other callable: the numpy path runs)."""
     from ..scans.distance import TrunkDistanceField
-    from . import kernel
     from .requirements import RingSurrogate
+
+    kernel = _kernel()
 
     none3 = np.zeros(3)
     no_grid = np.zeros((2, 2, 2), np.float32)
@@ -139,8 +147,8 @@ class ModuleProblem:
         for r in bands_near(rings, module, req.limits):
             R = self.R_lo.T @ r.R_PR                         # ring axes in the lower ring frame
             self.bands.append((R, self.R_lo.T @ (r.p_PR - self.p_lo), r))
+        # the compiled kernel's torso arguments, or None: the numpy path runs
         self._kernel_args = _kernel_torso(trunk) if req.band_margin is None else None
-        self.use_kernel = self._kernel_args is not None
         # the kernel wants C-contiguous float64 arrays
         cont = np.ascontiguousarray
         self._R, self._p, self._Rq = cont(self.R, float), cont(self.p, float), cont(self.Rq, float)
@@ -152,7 +160,7 @@ class ModuleProblem:
     def path(self) -> str:
         """Which implementation :meth:`evaluate` runs: "kernel" (compiled, ``anchors.kernel``) or
         "numpy" (a trunk model the kernel does not know, or the band check enforced)."""
-        return "kernel" if self.use_kernel else "numpy"
+        return "numpy" if self._kernel_args is None else "kernel"
 
     def with_safety(self, safety_factor: float) -> "ModuleProblem":
         self.F_allow = self.act.max_force / safety_factor
@@ -166,10 +174,8 @@ class ModuleProblem:
         eigen-decomposition is the costliest step and the objective needs it only inside the
         feasible scale."""
         req = self.req
-        if self.use_kernel:
-            raw, J, det_ok, tau_max, fcap = self._raw_kernel(A, B)
-        else:
-            raw, J, det_ok, tau_max, fcap = self._raw_numpy(A, B)
+        raw_fn = self._raw_numpy if self._kernel_args is None else self._raw_kernel
+        raw, J, det_ok, tau_max, fcap = raw_fn(A, B)
         # conditioning of the homogenised Jacobian, L_c = platform anchor radius (the engine's
         # kinematics.fk.characteristic_length: mean |b_i|)
         Lc = np.linalg.norm(B, axis=-1).mean(axis=1)                           # (P,)
@@ -252,8 +258,6 @@ class ModuleProblem:
 
     def _raw_kernel(self, A: np.ndarray, B: np.ndarray):
         """:meth:`_raw_numpy` by the compiled kernel (``anchors.kernel.evaluate_module``)."""
-        from . import kernel
-
         act, req = self.act, self.req
         A = np.ascontiguousarray(A, float)
         B = np.ascontiguousarray(B, float)
@@ -263,7 +267,7 @@ class ModuleProblem:
         fcap = np.empty((P, N))
         J = np.empty((P, N, 6, 6))
         det_ok = np.empty((P, N), bool)
-        kernel.evaluate_module(
+        _kernel().evaluate_module(
             A, B, self._R, self._p, self._Rq, self._R_home, self._p_home, self._R_lo, self._p_lo,
             self.frac, _PAIRS, act.L_min, act.L_max, self.trim, act.body_diameter,
             req.stroke_margin, req.bend_limit, req.leg_margin, req.torso_margin, act.max_force,
@@ -351,10 +355,8 @@ class CrossProblem:
         l_up = tip - A_u[:, None]
         u_up = l_up / np.linalg.norm(l_up, axis=-1, keepdims=True)
         S2, E2 = A_u[:, None] + up.trim * u_up, tip - up.trim * u_up
-        from . import kernel
-
         d = np.empty(len(S1))
-        kernel.cross_min_distance(*(np.ascontiguousarray(x) for x in (S1, E1, S2, E2)), d)
+        _kernel().cross_min_distance(*(np.ascontiguousarray(x) for x in (S1, E1, S2, E2)), d)
         return d - self.need
 
     def scale_factor(self, A_l, B_l, A_u, B_u, S_l, S_u) -> np.ndarray:
