@@ -290,12 +290,17 @@ class TaskSpace:
     """Poses a module must reach, as displacements ``q = [x, y, z, rx, ry, rz]`` of its upper ring
     from its home pose (see ``kinematics.taskspace.displaced_pose`` for the composition).
 
-    kind: ``"ellipsoid"`` (sum (q_i - c_i)^2 / s_i^2 <= 1), ``"box"`` (|q_i - c_i| <= s_i) or
-        ``"poses"`` (exactly the listed displacements).
+    kind: ``"ellipsoid"`` (sum (q_i - c_i)^2 / s_i^2 <= 1), ``"box"`` (|q_i - c_i| <= s_i),
+        ``"poses"`` (exactly the listed displacements) or ``"hull"`` (the convex hull of
+        ``c +- g_m`` for the generators g_m in ``poses``: every generator at full amplitude in
+        both directions and every blend ``c + sum w_m g_m`` with ``sum |w_m| <= 1``; the motion
+        modes of a prescription, ``kinematics.taskspace.mode_hull_task_space``).
     semi_axes: (6,) semi-axes / half-widths s (m, rad). Zero means the DOF is held at its centre.
+        For ``"hull"``: the region's half-extent along each DOF (max_m |g_m,i|), for display.
     centre: (6,) centre c of the region, e.g. a prescribed correction (m, rad).
-    poses: (N, 6) explicit displacements for ``kind="poses"``.
-    scale: factor applied to semi-axes (and to listed poses about the centre).
+    poses: (N, 6) explicit displacements for ``kind="poses"``; (M, 6) generators for ``"hull"``
+        (displacements from the centre).
+    scale: factor applied to semi-axes (and to listed poses / generators about the centre).
     """
 
     kind: str = "ellipsoid"
@@ -305,15 +310,15 @@ class TaskSpace:
     scale: float = 1.0
 
     def __post_init__(self) -> None:
-        if self.kind not in ("ellipsoid", "box", "poses"):
-            raise ValueError(f"task space kind {self.kind!r} is not ellipsoid, box or poses")
+        if self.kind not in ("ellipsoid", "box", "poses", "hull"):
+            raise ValueError(f"task space kind {self.kind!r} is not ellipsoid, box, poses or hull")
         _set(self, "semi_axes", _frozen_array(self.semi_axes, (6,), "task semi_axes"))
         _set(self, "centre", _frozen_array(self.centre, (6,), "task centre"))
         if np.any(self.semi_axes < 0):
             raise ValueError("task semi_axes must be >= 0")
-        if self.kind == "poses":
+        if self.kind in ("poses", "hull"):
             if self.poses is None:
-                raise ValueError("task space kind 'poses' needs poses (N, 6)")
+                raise ValueError(f"task space kind {self.kind!r} needs poses (N, 6)")
             p = np.asarray(self.poses, float)
             if p.ndim != 2 or p.shape[1] != 6 or len(p) == 0:
                 raise ValueError(f"task poses: expected shape (N, 6), got {p.shape}")

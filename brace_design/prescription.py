@@ -4,17 +4,27 @@ A :class:`Prescription` names, per module, the motion modes the brace must reach
 section 5.2: flexion, lateral bending, axial rotation, the three-point mode = axial rotation with a
 shift along y, and plain translations), each with an amplitude in mm or degrees, plus an optional
 held correction (the centre the motion is taken about). It is what an orthotist writes; the
-optimiser needs a ``model.TaskSpace`` per module, which :meth:`Prescription.task` builds through
-``kinematics.taskspace.mode_task_space``: the axis-aligned ellipsoid whose semi-axes are the
-single-axis amplitudes, grown (all axes of a combined mode by one factor) until every combined
-mode's extreme lies inside it. Every mode is then a ray of that ellipsoid, so "the design reaches
-the task space at scale 1" implies "every mode is reached at full amplitude".
+optimiser needs a ``model.TaskSpace`` per module, which :meth:`Prescription.task` builds as
+``combine`` says:
+
+* ``"blends"`` (the default, ``kinematics.taskspace.mode_hull_task_space``): every mode at full
+  amplitude in both directions, one at a time, and every blend of modes whose fractions of their
+  amplitudes sum to at most 1 (half flexion with half axial rotation): the modes' convex hull;
+* ``"ellipsoid"`` (``kinematics.taskspace.mode_task_space``; the only reading of schema version 1
+  files): the axis-aligned ellipsoid whose semi-axes are the single-axis amplitudes, grown until
+  every combined mode's extreme lies inside it; it also asks for any two modes at 71 % of their
+  amplitudes at once.
+
+Either way every mode is inside the task space, so "the design reaches the task space at scale 1"
+implies "every mode is reached at full amplitude". Why the default is ``blends``:
+``docs/prescription.md``.
 
 Units: mm and degrees here (the user's edge), SI in the ``TaskSpace``. Files: JSON or TOML with
 ``schema_version`` (see ``docs/prescription.md``)::
 
-    schema_version = 1
+    schema_version = 2
     name = "mine"
+    combine = "blends"    # or "ellipsoid"
     [lower.modes]
     flexion = 6           # deg
     lateral_shift = 20    # mm
@@ -38,10 +48,17 @@ from pathlib import Path
 import numpy as np
 
 from .errors import BraceDesignError
-from .kinematics.taskspace import mode_task_space
+from .kinematics.taskspace import mode_hull_task_space, mode_task_space
 from .model import TaskSpace
 
-SCHEMA_VERSION = 1
+#: Version 2 added ``combine``; a version 1 file meant the ellipsoid (its only reading then).
+SCHEMA_VERSION = 2
+#: How a module's modes combine into its task space (``Prescription.combine``):
+#: ``"blends"``: every mode at full amplitude, one at a time, and every blend of them with the
+#: fractions of their amplitudes summing to at most 1 (the modes' convex hull,
+#: ``kinematics.taskspace.mode_hull_task_space``); ``"ellipsoid"``: the ellipsoid through the
+#: single-axis amplitudes (``mode_task_space``), which also asks for any two modes at 71 % at once.
+COMBINE = ("blends", "ellipsoid")
 MODULES = ("lower", "upper")
 AXES = ("x", "y", "z", "rx", "ry", "rz")
 #: mode name -> (DOF indices, unit per DOF). The three-point mode moves y and rz together.
@@ -152,11 +169,15 @@ class ModulePrescription:
         return np.array([v * _unit_scale("deg" if ax.startswith("r") else "mm")
                          for v, ax in zip(self.correction, AXES)])
 
-    def task(self) -> TaskSpace:
+    def task(self, combine: str = "blends") -> TaskSpace:
+        """The task space of these modes combined as ``combine`` says (:data:`COMBINE`)."""
         if not any(np.any(m.extreme > 0) for m in self.modes):
             raise PrescriptionError("a module's prescription has no motion (no mode with an amplitude "
                                     "> 0); give at least one mode")
-        return mode_task_space(np.array([m.extreme for m in self.modes]), self.centre)
+        E = np.array([m.extreme for m in self.modes])
+        if combine == "ellipsoid":
+            return mode_task_space(E, self.centre)
+        return mode_hull_task_space(E, self.centre)
 
     def to_dict(self) -> dict:
         return {"modes": {m.name: (list(m.amplitude) if len(m.amplitude) > 1 else m.amplitude[0])
@@ -185,12 +206,18 @@ class ModulePrescription:
 @dataclass(frozen=True)
 class Prescription:
     """Both modules' prescriptions. ``name`` is recorded with the design; ``note`` says where the
-    numbers come from."""
+    numbers come from; ``combine``: how the modes combine into a task space (:data:`COMBINE`)."""
 
     name: str = "default"
     lower: ModulePrescription = field(default_factory=lambda: _default_module())
     upper: ModulePrescription = field(default_factory=lambda: _default_module())
     note: str = ""
+    combine: str = "blends"
+
+    def __post_init__(self) -> None:
+        if self.combine not in COMBINE:
+            raise PrescriptionError(f"combine = {self.combine!r} is not one of {', '.join(COMBINE)}; "
+                                    "use blends (modes one at a time and blended) or ellipsoid")
 
     def module(self, m: str) -> ModulePrescription:
         if m not in MODULES:
@@ -199,7 +226,7 @@ class Prescription:
 
     def task(self, m: str) -> TaskSpace:
         """The ``model.TaskSpace`` (SI) module ``m`` must reach (see module doc)."""
-        return self.module(m).task()
+        return self.module(m).task(self.combine)
 
     def tasks(self) -> dict[str, TaskSpace]:
         return {m: self.task(m) for m in MODULES}
@@ -212,30 +239,36 @@ class Prescription:
         new = ModulePrescription(modes, mp.correction)
         return Prescription(self.name + f" ({module} {mode} x{factor:.2f})",
                             **{k: (new if k == module else self.module(k)) for k in MODULES},
-                            note=self.note)
+                            note=self.note, combine=self.combine)
 
     def to_dict(self) -> dict:
         return {"schema_version": SCHEMA_VERSION, "kind": "Prescription", "name": self.name,
-                "note": self.note, "lower": self.lower.to_dict(), "upper": self.upper.to_dict()}
+                "note": self.note, "combine": self.combine, "lower": self.lower.to_dict(),
+                "upper": self.upper.to_dict()}
 
     @classmethod
     def from_dict(cls, d: dict, where: str = "prescription") -> "Prescription":
         if not isinstance(d, dict):
             raise PrescriptionError(f"{where}: expected a table")
         v = d.get("schema_version", SCHEMA_VERSION)
-        if v != SCHEMA_VERSION:
+        if v not in (1, SCHEMA_VERSION):
             raise PrescriptionError(f"{where}: schema_version {v} is not supported (this version "
-                                    f"reads {SCHEMA_VERSION}); re-save it with this version")
-        extra = set(d) - {"schema_version", "kind", "name", "note", "lower", "upper"}
-        if extra:
-            raise PrescriptionError(f"{where}: unknown key {sorted(extra)[0]!r}; use name, note, "
-                                    "lower and upper")
+                                    f"reads 1 and {SCHEMA_VERSION}); re-save it with this version")
+        extra = set(d) - {"schema_version", "kind", "name", "note", "lower", "upper", "combine"}
+        if extra or (v == 1 and "combine" in d):
+            raise PrescriptionError(f"{where}: unknown key {sorted(extra or {'combine'})[0]!r}; use "
+                                    "name, note, combine (schema_version 2), lower and upper")
+        # version 1 files had one reading: the ellipsoid
+        combine = d.get("combine", "blends" if v == SCHEMA_VERSION else "ellipsoid")
+        if not isinstance(combine, str):
+            raise PrescriptionError(f"{where}: combine must be a string ({' or '.join(COMBINE)})")
         mods = {}
         for m in MODULES:
             if m not in d:
                 raise PrescriptionError(f"{where}: no [{m}] table; give both modules' modes")
             mods[m] = ModulePrescription.from_dict(d[m], f"{where}: {m}")
-        return cls(str(d.get("name", "custom")), mods["lower"], mods["upper"], str(d.get("note", "")))
+        return cls(str(d.get("name", "custom")), mods["lower"], mods["upper"], str(d.get("note", "")),
+                   combine)
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2)
@@ -244,7 +277,7 @@ class Prescription:
         def fmt(v):
             return "[" + ", ".join(f"{a:g}" for a in v) + "]" if isinstance(v, list) else f"{v:g}"
         lines = [f"schema_version = {SCHEMA_VERSION}", f"name = {json.dumps(self.name)}",
-                 f"note = {json.dumps(self.note)}"]
+                 f"note = {json.dumps(self.note)}", f"combine = {json.dumps(self.combine)}"]
         for m in MODULES:
             d = self.module(m).to_dict()
             lines.append(f"\n[{m}.modes]")
@@ -281,6 +314,9 @@ PRESETS: dict[str, Prescription] = {
     "default": Prescription("default", note="single-axis extremes of the DESIGN task space "
                             "(+-20 mm x/y, +-10 mm z, +-6 deg flexion and lateral bending, +-10 deg "
                             "axial rotation) and Ray et al.'s (2023) three-point mode, both modules"),
+    "ellipsoid": Prescription(
+        "ellipsoid", note="the default's modes combined as the ellipsoid through them (the task "
+        "space brace-design designed for before prescriptions: TaskSpace())", combine="ellipsoid"),
     "three-point": Prescription(
         "three-point", _preset_module(three_point=(10.0, 6.0), flexion=3.0, lateral_bending=3.0),
         _preset_module(three_point=(10.0, 6.0), flexion=3.0, lateral_bending=3.0),

@@ -6,18 +6,53 @@ import numpy as np
 import pytest
 
 from brace_design.errors import BraceDesignError
-from brace_design.kinematics.taskspace import mode_task_space, sample_task_space
+from brace_design.kinematics.taskspace import hull_vertices, mode_task_space, sample_task_space
 from brace_design.model import DEFAULT_TASK_SEMI_AXES, TaskSpace
 from brace_design.prescription import (PRESETS, Mode, ModulePrescription, Prescription,
                                        PrescriptionError, default_prescription, load_prescription)
 
 
 def test_default_contains_todays_single_axis_extremes():
+    # the default (modes blended: their convex hull) has today's single-axis extremes as its
+    # vertices, both signs, and nothing beyond them along any axis
     for m in ("lower", "upper"):
         t = default_prescription().task(m)
+        assert t.kind == "hull"
         np.testing.assert_allclose(t.semi_axes, DEFAULT_TASK_SEMI_AXES, rtol=0, atol=1e-15)
         np.testing.assert_array_equal(t.centre, np.zeros(6))
+        V = hull_vertices(t.poses)
+        want = np.concatenate([np.diag(DEFAULT_TASK_SEMI_AXES), -np.diag(DEFAULT_TASK_SEMI_AXES)])
+        assert sorted(map(tuple, np.round(V, 12))) == sorted(map(tuple, np.round(want, 12)))
+
+
+def test_ellipsoid_preset_is_todays_task_space():
+    for m in ("lower", "upper"):
+        t = load_prescription("ellipsoid").task(m)
         assert t.kind == "ellipsoid"
+        np.testing.assert_allclose(t.semi_axes, TaskSpace().semi_axes, rtol=0, atol=1e-15)
+
+
+def test_blends_lie_inside_the_ellipsoid_and_hold_every_mode():
+    # independent check of the hull's samples: each is sum w_m e_m with sum |w_m| <= 1 over the
+    # single-axis extremes (L1 norm in semi-axis units), so inside the ellipsoid (L2 <= L1)
+    t = default_prescription().task("upper")
+    s = np.asarray(t.semi_axes)
+    q = sample_task_space(t, n_boundary=256, n_interior=128, seed=3)
+    l1 = np.abs(q / s).sum(1)
+    assert l1.max() <= 1 + 1e-12 and np.sum(l1 > 1 - 1e-12) >= 256   # boundary samples on it
+    assert np.sqrt(((q / s) ** 2).sum(1)).max() <= 1 + 1e-12
+    # the three-point mode (6 mm with 4 deg) is inside: 6/20 + 4/10 = 0.7
+    e = Mode("three_point", (6.0, 4.0)).extreme
+    assert np.abs(e / np.where(s > 0, s, 1)).sum() == pytest.approx(0.7)
+
+
+def test_schema_1_files_meant_the_ellipsoid():
+    d = default_prescription().to_dict()
+    d.pop("combine")
+    d["schema_version"] = 1
+    assert Prescription.from_dict(d).combine == "ellipsoid"
+    with pytest.raises(PrescriptionError, match="combine"):
+        Prescription.from_dict(dict(d, combine="blends"))
 
 
 def test_every_mode_extreme_lies_in_the_task_space():
@@ -26,7 +61,7 @@ def test_every_mode_extreme_lies_in_the_task_space():
     mp = ModulePrescription((Mode("ap_shift", 5.0), Mode("axial_rotation", 3.0),
                              Mode("three_point", (8.0, 6.0)), Mode("flexion", 2.0)),
                             correction=(0, 4.0, 0, 0, 0, 2.0))
-    t = mp.task()
+    t = mp.task("ellipsoid")
     c, s = np.asarray(t.centre), np.asarray(t.semi_axes)
     np.testing.assert_allclose(c, [0, 0.004, 0, 0, 0, np.deg2rad(2.0)])
     for md in mp.modes:
@@ -92,6 +127,7 @@ def test_amplitude_factor():
     (lambda: Prescription.from_dict({"lower": {"modes": {}, "correction": {"w": 1}},
                                      "upper": {"modes": {}}}), "unknown axis 'w'"),
     (lambda: load_prescription("nonsense"), "neither a preset"),
+    (lambda: Prescription(combine="together"), "combine = 'together'"),
 ])
 def test_bad_prescriptions_one_line_errors(build, words):
     with pytest.raises(PrescriptionError) as e:

@@ -96,8 +96,10 @@ def design_reach(design: BraceDesign, prescription, req: Requirements) -> tuple[
         S = design.metrics.get(f"{m}.scale")
         if S is not None:
             # the modes one at a time can all be reached while a combination inside the
-            # prescribed ellipsoid is not: say so
-            out.append(f"all modes combined (the prescription's ellipsoid) {min(S, 1.0):.0%}")
+            # prescribed task space is not: say so
+            how = ("the prescription's ellipsoid" if task.kind == "ellipsoid" else
+                   "blends of modes" if task.kind == "hull" else "the prescribed task space")
+            out.append(f"all modes combined ({how}) {min(S, 1.0):.0%}")
         for j, i in enumerate(ax_idx):
             metrics[f"{m}.reach_axis.{AXES[i]}"] = float(R[:, len(mp.modes) + j].min())
         lines[m] = out

@@ -57,6 +57,9 @@ def sample_task_space(task: TaskSpace, n_boundary: int = 128, n_interior: int = 
     s = np.asarray(task.semi_axes) * task.scale
     if task.kind == "poses":
         return c + (np.asarray(task.poses) - c) * task.scale
+    if task.kind == "hull":
+        return c + hull_unit_samples(np.asarray(task.poses, float), n_boundary, n_interior,
+                                     seed) * task.scale
     active = np.flatnonzero(s > 0)
     k = len(active)
     if k == 0:
@@ -82,6 +85,58 @@ def sample_task_space(task: TaskSpace, n_boundary: int = 128, n_interior: int = 
     q = np.tile(c, (len(unit), 1))
     q[:, active] += unit * s[active]
     return q
+
+
+def hull_vertices(G: np.ndarray) -> np.ndarray:
+    """(2M', 6) vertices ``+-g`` of the hull of the generators G (M, 6), without the generators
+    that lie inside the hull of the others (e.g. a combined mode within the single-axis ones)."""
+    G = np.asarray(G, float)
+    keep = []
+    for m, g in enumerate(G):
+        others = np.delete(G, m, axis=0)
+        if len(others) and _inside_cross_polytope(g, others):
+            continue
+        keep.append(g)
+    V = np.array(keep) if keep else G[:1]
+    return np.concatenate([V, -V])
+
+
+def _inside_cross_polytope(g: np.ndarray, G: np.ndarray) -> bool:
+    """Is g in the hull of +-G, i.e. g = sum w_m G_m with sum |w_m| <= 1 (a small LP)?"""
+    from scipy.optimize import linprog
+    M = len(G)
+    # w = u - v, u, v >= 0: minimise sum(u + v) subject to G^T (u - v) = g
+    res = linprog(np.ones(2 * M), A_eq=np.concatenate([G.T, -G.T], axis=1), b_eq=g,
+                  bounds=[(0, None)] * (2 * M), method="highs")
+    return bool(res.status == 0 and res.fun <= 1.0 + 1e-9)
+
+
+def hull_unit_samples(G: np.ndarray, n_boundary: int, n_interior: int, seed: int) -> np.ndarray:
+    """(N, 6) displacements from the centre covering the hull of ``+-G`` (G (M, 6) generators):
+    the centre, every vertex ``+-g``, the midpoint of every edge between two non-opposite vertices,
+    ``n_boundary`` random points on the facets (``sum |w| = 1``, Dirichlet weights with random
+    signs) and ``n_interior`` inside (the same shrunk by ``U^(1/k)``, k the region's dimension).
+    Deterministic for a seed."""
+    V = hull_vertices(G)
+    half = V[: len(V) // 2]
+    pts = [np.zeros((1, 6)), V]
+    n = len(V)
+    mids = [(V[i] + V[j]) / 2 for i, j in itertools.combinations(range(n), 2)
+            if j - i != n // 2]
+    if mids:
+        pts.append(np.array(mids))
+    rng = np.random.default_rng(seed)
+    k = max(int(np.linalg.matrix_rank(half)), 1)
+
+    def facet(n_pts):
+        w = rng.dirichlet(np.ones(len(half)), n_pts) * rng.choice([-1.0, 1.0], (n_pts, len(half)))
+        return w @ half
+
+    if n_boundary:
+        pts.append(facet(n_boundary))
+    if n_interior:
+        pts.append(facet(n_interior) * rng.random((n_interior, 1)) ** (1.0 / k))
+    return np.concatenate(pts)
 
 
 def dense_samples(task: TaskSpace, seed: int = 1) -> np.ndarray:
@@ -125,6 +180,19 @@ def mode_task_space(extremes: np.ndarray, centre=None) -> TaskSpace:
     return TaskSpace(kind="ellipsoid", semi_axes=s, centre=c)
 
 
+def mode_hull_task_space(extremes: np.ndarray, centre=None) -> TaskSpace:
+    """The task space (``kind="hull"``) of motion modes taken one at a time and blended: every
+    mode at full amplitude in both directions, and every blend ``sum w_m e_m`` with
+    ``sum |w_m| <= 1`` (half flexion with half axial rotation, ...). extremes: (M, 6) the +
+    extreme of each mode from the centre (m, rad); centre: (6,) held correction, default 0. It
+    holds the single-axis extremes and lies inside :func:`mode_task_space`'s ellipsoid, which
+    also asks for every pair of modes at 71 % of their amplitudes at once."""
+    E = np.atleast_2d(np.asarray(extremes, float))
+    E = E[np.abs(E).max(axis=1) > 0]
+    c = np.zeros(6) if centre is None else np.asarray(centre, float)
+    return TaskSpace(kind="hull", semi_axes=np.abs(E).max(axis=0), centre=c, poses=E)
+
+
 def mode_rays(task: TaskSpace, extremes: np.ndarray, t: np.ndarray) -> np.ndarray:
     """(2, M, T, 6) displacements ``centre +- t * extreme`` along each mode's ray, for the
     fractions ``t`` (T,) of its amplitude (sign first: +, -)."""
@@ -166,7 +234,9 @@ def leg_length_extremes(geometry, task: TaskSpace, q_samples: np.ndarray | None 
     c = np.asarray(task.centre, float)
     s = np.asarray(task.semi_axes, float) * task.scale
     active = s > 0
-    if task.kind != "poses" and np.any(active):
+    if task.kind == "hull":
+        _hull_leg_extremes(geometry, task, L, q_samples, out, n_starts)
+    elif task.kind != "poses" and np.any(active):
         sa = s[active]
 
         def q_of(z):
@@ -206,3 +276,39 @@ def leg_length_extremes(geometry, task: TaskSpace, q_samples: np.ndarray | None 
     act = geometry.actuator
     out["stroke_margin"] = float(min(np.min(out["L_min"] - act.L_min), np.min(act.L_max - out["L_max"])))
     return out
+
+
+def _hull_leg_extremes(geometry, task: TaskSpace, L: np.ndarray, q_samples: np.ndarray, out: dict,
+                       n_starts: int) -> None:
+    """:func:`leg_length_extremes` on a hull: each leg's length maximised / minimised over
+    ``q = c + V^T w``, w >= 0, sum w <= 1 (V the hull's vertices, scaled), by SLSQP with the
+    analytic gradient from the ``n_starts`` most extreme samples (their nearest vertex as the
+    start). Updates ``out`` in place."""
+    from scipy.optimize import minimize
+
+    from .stewart import leg_lengths
+    c = np.asarray(task.centre, float)
+    V = hull_vertices(np.asarray(task.poses, float)) * task.scale          # (n, 6)
+    n = len(V)
+    cons = [{"type": "ineq", "fun": lambda w: 1.0 - w.sum(), "jac": lambda w: -np.ones(n)}]
+    for i in range(6):
+        for sign, key_L, key_q in ((1.0, "L_max", "q_max"), (-1.0, "L_min", "q_min")):
+            for k in np.argsort(-sign * L[:, i])[:n_starts]:
+                w0 = np.zeros(n)
+                d = q_samples[k] - c
+                j = int(np.argmax(V @ d))
+                w0[j] = min(1.0, max(0.0, float(V[j] @ d) / max(float(V[j] @ V[j]), 1e-18)))
+
+                def f(w):
+                    Li, G = _leg_length_and_gradient(geometry, c + w @ V)
+                    return -sign * Li[i], -sign * (V @ G[i])
+                r = minimize(f, w0, jac=True, method="SLSQP", bounds=[(0.0, 1.0)] * n,
+                             constraints=cons, options={"ftol": 1e-12, "maxiter": 200})
+                w = np.clip(r.x, 0.0, 1.0)
+                w = w / max(w.sum(), 1.0)
+                qz = c + w @ V
+                Lz = leg_lengths(geometry.p_base, geometry.p_platform,
+                                 displaced_pose(geometry.T_home, qz))[i]
+                if sign * Lz > sign * out[key_L][i]:
+                    out[key_L][i] = Lz
+                    out[key_q][i] = qz

@@ -45,3 +45,26 @@ def test_leg_extremes_beat_samples_and_bound_dense_sampling(design):
     assert np.all(ext["L_max"] - Ld.max(0) < 5e-4) and np.all(Ld.min(0) - ext["L_min"] < 5e-4)
     assert ext["stroke_margin"] <= min(np.min(ext["sampled_L_min"] - g.actuator.L_min),
                                        np.min(g.actuator.L_max - ext["sampled_L_max"]))
+
+
+def test_hull_leg_extremes_bound_a_dense_sample_of_the_hull(design):
+    # the modes' hull (default prescription): SLSQP over the blend weights must bound a dense,
+    # independent sample of the hull's facets and stay inside the hull (L1 norm <= 1)
+    from brace_design.prescription import default_prescription
+    g = design.lower
+    t = default_prescription().task("lower")
+    s = np.asarray(t.semi_axes)
+    q = sample_task_space(t, n_boundary=24, n_interior=8)
+    ext = leg_length_extremes(g, t, q)
+    for key_q in ("q_max", "q_min"):
+        assert np.abs(ext[key_q] / s).sum(1).max() <= 1 + 1e-9
+    # the extremes of a near-linear function lie at or near the vertices: sample every edge
+    # finely (the 12 vertices +-s_i e_i, 60 edges x 201 points) and the facets at random
+    V = np.concatenate([np.diag(s), -np.diag(s)])
+    tt = np.linspace(0, 1, 201)[:, None]
+    edges = [V[i] * (1 - tt) + V[j] * tt for i in range(12) for j in range(i + 1, 12) if j - i != 6]
+    rng = np.random.default_rng(7)
+    w = rng.dirichlet(np.ones(6), 50_000) * rng.choice([-1.0, 1.0], (50_000, 6))
+    Ld = leg_lengths(g.p_base, g.p_platform, displaced_pose(g.T_home, np.concatenate(edges + [w * s])))
+    assert np.all(Ld.max(0) <= ext["L_max"] + 1e-12) and np.all(Ld.min(0) >= ext["L_min"] - 1e-12)
+    assert np.all(ext["L_max"] - Ld.max(0) < 5e-4) and np.all(Ld.min(0) - ext["L_min"] < 5e-4)
