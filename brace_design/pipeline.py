@@ -79,7 +79,7 @@ class PipelineOptions:
     sim_duration_s: float = D.SIM_DURATION
     sim_motion: str = D.SIM_MOTION
     sim_amplitude: float = D.SIM_AMPLITUDE
-    sim_freq_hz: float = D.SIM_FREQ
+    sim_freq_hz: float | None = None   # None: within what the actuators can follow
 
     def __post_init__(self) -> None:
         if isinstance(self.actuators_file, Path):  # run.json records the options as JSON

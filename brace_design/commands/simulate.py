@@ -9,6 +9,7 @@ A diverged run still writes its (truncated) log, then exits with code 2 and says
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Optional
 
 import typer
 from rich.console import Console
@@ -45,7 +46,9 @@ def register(app: typer.Typer) -> None:
                                    "legs (every leg, mm) or hold."),
         amplitude: float = typer.Option(3.0, "--amplitude", help="Motion amplitude (deg for "
                                         "rotations, mm for translations and legs)."),
-        freq: float = typer.Option(0.5, "--freq", help="Motion frequency (Hz)."),
+        freq: Optional[float] = typer.Option(
+            None, "--freq", help="Motion frequency (Hz). Default: the fastest at which every "
+            "leg's commanded speed stays within half its actuator's no-load speed, at most 0.5 Hz."),
         mirror: bool = typer.Option(False, "--mirror", help="Upper module does the opposite motion "
                                     "(mirroring) instead of repeating it (following)."),
         rate_hz: float = typer.Option(1000.0, "--rate-hz", help="Controller rate (Hz)."),

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import defaults as D
 from ..errors import BraceDesignError
 from ..kinematics import leg_lengths
 from ..model import MODULE_NAMES, BraceDesign
@@ -26,7 +27,8 @@ from .reference import HoldTrajectory, PoseSineTrajectory, ProportionalControlle
 from .runner import BraceSim, SimLog, simulate
 
 __all__ = ["MOTIONS", "SIM_LIMITS", "SimLimit", "SimFigures", "home_lengths", "home_options",
-           "run_test_motion", "sim_figures", "sim_check_values"]
+           "run_test_motion", "sim_figures", "sim_check_values", "test_motion_frequency",
+           "leg_actuator_arrays"]
 
 #: name -> (pose index, unit) of a sinusoidal motion of both modules about home.
 MOTIONS = {"flexion": (3, "deg"), "lateral": (4, "deg"), "rotation": (5, "deg"),
@@ -100,31 +102,74 @@ def home_options(design: BraceDesign, options: SimOptions | None = None) -> SimO
                                torso_rest="home")
 
 
-def run_test_motion(design: BraceDesign, *, motion: str = "flexion", amplitude: float = 3.0,
-                    freq: float = 0.5, duration: float = 4.0, mirror: bool = False,
-                    rate_hz: float = 1000.0, kp: float = 3000.0, seed: int = 0,
-                    options: SimOptions | None = None) -> tuple[SimLog, BraceSim]:
-    """Simulate a test motion about home: ``motion`` one of ``MOTIONS`` (amplitude in deg for
-    rotations, mm for translations), ``"legs"`` (every leg +- amplitude mm) or ``"hold"``;
-    ``freq`` Hz; ``mirror``: the upper module does the opposite motion. Joint P control with
-    velocity feed-forward (``ProportionalController``, kp V/m). Returns (log, sim)."""
-    sim = BraceSim(design, home_options(design, options), seed=seed)
-    L0 = sim.L_nominal                       # = home_lengths(design)
+#: The automatic test-motion frequency keeps every leg's peak commanded speed at or below this
+#: share of its actuator's no-load speed (the speed check fails above 80 %, see SIM_LIMITS).
+AUTO_SPEED_SHARE = 0.5
+#: ... and never above this frequency (Hz): a brace follows the patient's slow motions.
+AUTO_MAX_FREQ = D.SIM_FREQ
+
+
+def leg_actuator_arrays(design: BraceDesign) -> tuple[np.ndarray, np.ndarray]:
+    """(12,) no-load speed (m/s) and (12,) supply voltage (V) of each leg's actuator (lower legs
+    0-5, upper legs 6-11): the two modules may carry different actuators."""
+    acts = [design.module(m).actuator for m in MODULE_NAMES]
+    return (np.repeat([a.no_load_speed for a in acts], 6),
+            np.repeat([a.supply_voltage for a in acts], 6))
+
+
+def _trajectory(design: BraceDesign, L0: np.ndarray, motion: str, amplitude: float, freq: float,
+                mirror: bool):
     if motion == "hold":
-        traj = HoldTrajectory(L0)
-    elif motion == "legs":
-        traj = SineLegTrajectory(L0, np.full(12, amplitude / 1000.0), freq)
-    elif motion in MOTIONS:
+        return HoldTrajectory(L0)
+    if motion == "legs":
+        return SineLegTrajectory(L0, np.full(12, amplitude / 1000.0), freq)
+    if motion in MOTIONS:
         i, unit = MOTIONS[motion]
         a = np.zeros(6)
         a[i] = np.deg2rad(amplitude) if unit == "deg" else amplitude / 1000.0
         T_home = {m: np.asarray(design.module(m).T_home) for m in MODULE_NAMES}
-        traj = PoseSineTrajectory(design, T_home, a, -a if mirror else a, freq)
-    else:
-        raise BraceDesignError(f"motion {motion!r} is not one of hold, legs, {', '.join(MOTIONS)}")
-    act = design.lower.actuator
-    ctl = ProportionalController(traj, kp=kp, kv=act.supply_voltage / act.no_load_speed,
-                                 rate_hz=rate_hz, supply=act.supply_voltage)
+        return PoseSineTrajectory(design, T_home, a, -a if mirror else a, freq)
+    raise BraceDesignError(f"motion {motion!r} is not one of hold, legs, {', '.join(MOTIONS)}")
+
+
+def test_motion_frequency(design: BraceDesign, motion: str = "flexion", amplitude: float = 3.0,
+                          mirror: bool = False) -> float:
+    """The frequency (Hz) :func:`run_test_motion` uses when none is given: the highest at which
+    every leg's peak commanded speed stays within ``AUTO_SPEED_SHARE`` of its actuator's no-load
+    speed, capped at ``AUTO_MAX_FREQ``. Commanded speeds scale with the frequency, so they are
+    sampled once at 1 Hz (400 points of a period) and scaled."""
+    traj = _trajectory(design, home_lengths(design), motion, amplitude, 1.0, mirror)
+    _, Ld, _ = traj.sample(np.linspace(0.0, 1.0, 400, endpoint=False))
+    v1 = np.abs(Ld).max(0)                                       # (12,) m/s at 1 Hz
+    v0, _ = leg_actuator_arrays(design)
+    moving = v1 > 1e-12
+    if not moving.any():
+        return AUTO_MAX_FREQ
+    return float(min(AUTO_MAX_FREQ, np.min(AUTO_SPEED_SHARE * v0[moving] / v1[moving])))
+
+
+def run_test_motion(design: BraceDesign, *, motion: str = "flexion", amplitude: float = 3.0,
+                    freq: float | None = None, duration: float = 4.0, mirror: bool = False,
+                    rate_hz: float = 1000.0, kp: float = 3000.0, seed: int = 0,
+                    options: SimOptions | None = None) -> tuple[SimLog, BraceSim]:
+    """Simulate a test motion about home: ``motion`` one of ``MOTIONS`` (amplitude in deg for
+    rotations, mm for translations), ``"legs"`` (every leg +- amplitude mm) or ``"hold"``;
+    ``freq`` Hz (None: :func:`test_motion_frequency`, within what the slowest leg's actuator can
+    follow); ``mirror``: the upper module does the opposite motion. Joint P control with
+    velocity feed-forward (``ProportionalController``, kp V/m; each leg's feed-forward gain and
+    supply are its own actuator's). Returns (log, sim); ``log.meta["freq_hz"]`` holds the
+    frequency used when the log has a meta dict."""
+    if freq is None:
+        freq = test_motion_frequency(design, motion, amplitude, mirror)
+    sim = BraceSim(design, home_options(design, options), seed=seed)
+    L0 = sim.L_nominal                       # = home_lengths(design)
+    traj = _trajectory(design, L0, motion, amplitude, freq, mirror)
+    if motion != "hold":
+        # the whole motion must fit the stroke, also where a slow run ends before its peak
+        t_period = np.linspace(0.0, 1.0 / freq, 400, endpoint=False)
+        sim._check_stroke(traj.sample(t_period)[0], t_period, "test motion")
+    v0, supply = leg_actuator_arrays(design)
+    ctl = ProportionalController(traj, kp=kp, kv=supply / v0, rate_hz=rate_hz, supply=supply)
     log = simulate(design, ctl, traj, duration, options=sim.options, seed=seed, sim=sim)
     return log, sim
 

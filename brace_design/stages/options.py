@@ -374,12 +374,14 @@ class ExportOptions:
 @dataclass(frozen=True)
 class SimulateOptions:
     """``brace-design simulate``: the test motion (amplitude in deg for rotations, mm for
-    translations and ``legs``), controller and MuJoCo settings (s, Hz, V/m)."""
+    translations and ``legs``; ``freq_hz`` None = the fastest the slowest leg's actuator follows
+    at half its no-load speed, at most 0.5 Hz: ``sim.validation.test_motion_frequency``),
+    controller and MuJoCo settings (s, Hz, V/m)."""
 
     duration_s: float = D.SIM_DURATION
     motion: str = D.SIM_MOTION
     amplitude: float = D.SIM_AMPLITUDE
-    freq_hz: float = D.SIM_FREQ
+    freq_hz: float | None = None
     mirror: bool = False
     rate_hz: float = D.SIM_RATE
     kp: float = D.SIM_KP
@@ -397,8 +399,9 @@ class SimulateOptions:
         unit = MOTIONS.get(self.motion, (0, "mm"))[1]
         _number(self, "amplitude", 0.0, 45.0 if unit == "deg" else 50.0,
                 why="deg" if unit == "deg" else "mm")
-        _number(self, "freq_hz", 0.0, 10.0, lo_open=True, flag="--freq",
-                why="a brace moves slower than 10 Hz")
+        if self.freq_hz is not None:
+            _number(self, "freq_hz", 0.0, 10.0, lo_open=True, flag="--freq",
+                    why="a brace moves slower than 10 Hz")
         _number(self, "rate_hz", 10.0, 10000.0)
         _number(self, "kp", 0.0, 1e6, lo_open=True, why="V/m")
         steps = self.duration_s / self.timestep_s

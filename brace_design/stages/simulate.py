@@ -9,6 +9,7 @@ BraceDesignError saying where and why.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 
@@ -20,7 +21,7 @@ from ..io import atomic_output_dir, atomic_write_text, check_output_dir, dumps_j
 from ..report.sim import sim_plots
 from ..results import SimSummary
 from ..sim import SimOptions
-from ..sim.validation import run_test_motion, sim_figures
+from ..sim.validation import run_test_motion, sim_figures, test_motion_frequency
 from .options import SimulateOptions
 
 
@@ -60,6 +61,9 @@ def run_simulate(design_path: str | Path, out: str | Path, options: SimulateOpti
     # a refused --out costs nothing: checked before the (seconds-long) run, again when writing
     check_output_dir(out, command="simulate", force=force, inputs=[design_path])
     design = read_model(design_path, model.BraceDesign)
+    if o.freq_hz is None:
+        o = dataclasses.replace(o, freq_hz=test_motion_frequency(design, o.motion, o.amplitude,
+                                                                 o.mirror))
     log, sim = run_test_motion(design, motion=o.motion, amplitude=o.amplitude, freq=o.freq_hz,
                                duration=o.duration_s, mirror=o.mirror, rate_hz=o.rate_hz, kp=o.kp,
                                seed=o.seed,

@@ -70,3 +70,23 @@ def test_check_values_build_the_runs_typed_checks(home_design):
             ref = Check.measured(v["name"], v["value"], v["threshold"], v["unit"], v["detail"],
                                  sense=v["sense"])
             assert ref.passed == v["passed"], v
+
+
+def test_automatic_frequency_keeps_every_leg_within_half_its_no_load_speed(home_design):
+    # independent check: finite differences of the commanded lengths over one period at the
+    # chosen frequency, against each leg's own actuator's no-load speed
+    from brace_design.sim.reference import PoseSineTrajectory
+    from brace_design.sim.validation import AUTO_SPEED_SHARE, home_lengths, test_motion_frequency
+    d = home_design
+    f = test_motion_frequency(d, "flexion", 3.0)
+    assert 0 < f <= 0.5
+    T = {m: np.asarray(d.module(m).T_home) for m in ("lower", "upper")}
+    a = np.array([0, 0, 0, np.deg2rad(3.0), 0, 0])
+    traj = PoseSineTrajectory(d, T, a, a, f)
+    t = np.linspace(0, 1 / f, 4001)
+    L = traj.lengths(t)
+    v = np.abs(np.diff(L, axis=0) / np.diff(t)[:, None]).max(0)
+    v0 = np.repeat([d.lower.actuator.no_load_speed, d.upper.actuator.no_load_speed], 6)
+    assert np.all(v <= AUTO_SPEED_SHARE * v0 * 1.001)
+    assert f == 0.5 or np.isclose((v / v0).max(), AUTO_SPEED_SHARE, rtol=0.01)
+    assert np.allclose(L[0], home_lengths(d))
