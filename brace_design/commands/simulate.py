@@ -52,7 +52,7 @@ def register(app: typer.Typer) -> None:
         mirror: bool = typer.Option(False, "--mirror", help="Upper module does the opposite motion "
                                     "(mirroring) instead of repeating it (following)."),
         rate_hz: float = typer.Option(1000.0, "--rate-hz", help="Controller rate (Hz)."),
-        kp: float = typer.Option(3000.0, "--kp", help="Proportional gain (V/m) of the test controller."),
+        kp: float = typer.Option(D.SIM_KP, "--kp", help="Proportional gain (V/m) of the test controller."),
         gravity: str = typer.Option("standing", "--gravity", help="standing, supine, prone or none."),
         timestep: float = typer.Option(0.001, "--timestep", help="MuJoCo timestep (s)."),
         seed: int = typer.Option(0, "--seed", help="Sensor-noise seed."),

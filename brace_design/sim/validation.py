@@ -150,7 +150,7 @@ def test_motion_frequency(design: BraceDesign, motion: str = "flexion", amplitud
 
 def run_test_motion(design: BraceDesign, *, motion: str = "flexion", amplitude: float = 3.0,
                     freq: float | None = None, duration: float = 4.0, mirror: bool = False,
-                    rate_hz: float = 1000.0, kp: float = 3000.0, seed: int = 0,
+                    rate_hz: float = 1000.0, kp: float = D.SIM_KP, seed: int = 0,
                     options: SimOptions | None = None) -> tuple[SimLog, BraceSim]:
     """Simulate a test motion about home: ``motion`` one of ``MOTIONS`` (amplitude in deg for
     rotations, mm for translations), ``"legs"`` (every leg +- amplitude mm) or ``"hold"``;
