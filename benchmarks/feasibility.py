@@ -2,7 +2,9 @@
 population? Prints a table and writes benchmarks/results/feasibility.txt (``--quick``:
 benchmarks/results/feasibility_quick.txt).
 
-Run: ``python benchmarks/feasibility.py [--quick] [--budget B] [--before] [--patients N]``.
+Run: ``python benchmarks/feasibility.py [--quick] [--budget B] [--before] [--patients N]
+[--prescription NAME|FILE] [--no-export]`` (``--prescription ellipsoid``: today's task space, the
+default's modes combined as the ellipsoid; results in ``feasibility_ellipsoid.txt``).
 
 Patients: the bundled example scan, then synthetic torsos (``scans.synthetic``) of girls and boys
 aged 10-18 at the stature-for-age of the generator and adults at the ANSUR II 5th and 95th
@@ -11,15 +13,15 @@ other one with the scoliotic trunk shift and rotation of the example (8 mm, 5 de
 Each is fitted as ``brace-design fit`` does (``--up z --front y``), then:
 
 * **after**: ``anchors.wide.optimise_brace`` (ring heights, actuator per module and mount
-  sharing searched) at the default prescription;
-* **before** (``--before``): today's ``optimise_anchors`` on the fitted rings with the default
-  actuator and shared mounts at the same task space (the default prescription is today's task
-  space, see docs/prescription.md).
+  sharing searched) at the prescription (``--prescription``, default ``default``);
+* **before** (``--before``): the fixed-ring search (``optimise_anchors``) on the fitted rings with
+  the default actuator and shared mounts at the same task space.
 
 Columns: met (both modules verified at scale 1 of the prescription's task space), per-module
 scale, the per-axis reach (x, y, z, rx, ry, rz: fraction of the semi-axis, min of both signs),
-actuators, mounts, ring moves, worst 1/kappa, binding constraints of a module short of scale 1,
-and the time. The machine is shared: the load average is printed with the table.
+actuators, mounts, ring moves, worst 1/kappa, the time, whether every part builds and passes
+the print checks (``parts.build_parts``, as ``brace-design export``), binding constraints of a
+module short of scale 1. The machine is shared: the load average is printed with the table.
 """
 from __future__ import annotations
 
@@ -43,7 +45,9 @@ from brace_design.anchors.reach import design_reach  # noqa: E402
 from brace_design.anchors.requirements import Requirements, scan_trunk_distance  # noqa: E402
 from brace_design.anchors.wide import optimise_brace  # noqa: E402
 from brace_design.fitting.rings import FitOptions, fit_scan_file  # noqa: E402
-from brace_design.prescription import default_prescription  # noqa: E402
+from brace_design.errors import BraceDesignError  # noqa: E402
+from brace_design.parts.build import build_parts  # noqa: E402
+from brace_design.prescription import load_prescription  # noqa: E402
 from brace_design.scans.synthetic import anthropometric_params, make_torso  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -88,20 +92,30 @@ def reach_axes(d) -> dict:
     return {m: [d.metrics.get(f"{m}.reach_axis.{a}", float("nan")) for a in AXES] for m in ("lower", "upper")}
 
 
-def run_one(label, path, synthetic, budget, before):
+def exports(design) -> str:
+    """'yes' when every part of the design builds and passes the print checks (what
+    ``brace-design export`` does, without writing files), else the one-line reason."""
+    try:
+        build_parts(design)
+    except BraceDesignError as e:
+        return f"no: {str(e)[:70]}"
+    return "yes"
+
+
+def run_one(label, path, synthetic, budget, before, prescription, export):
     rings, scan = fit_file(path, synthetic)
     rows = []
     if before:
         t = time.perf_counter()
         req = Requirements(surface_distance=scan_trunk_distance(scan, rings))
-        d = optimise_anchors(rings, "L16-50-150", default_prescription().task("lower"),
-                             task_upper=default_prescription().task("upper"), requirements=req,
+        d = optimise_anchors(rings, "L16-50-150", prescription.task("lower"),
+                             task_upper=prescription.task("upper"), requirements=req,
                              budget=budget, suggest_actuators=False)
-        rm, _ = design_reach(d, default_prescription(), req)
+        rm, _ = design_reach(d, prescription, req)
         d = dataclasses.replace(d, metrics={**d.metrics, **rm})
         rows.append(("before", d, time.perf_counter() - t))
     t = time.perf_counter()
-    d = optimise_brace(rings, scan=scan, budget=budget)
+    d = optimise_brace(rings, scan=scan, budget=budget, prescription=prescription)
     rows.append(("after", d, time.perf_counter() - t))
     out = []
     for kind, d, sec in rows:
@@ -122,7 +136,8 @@ def run_one(label, path, synthetic, budget, before):
         out.append(dict(patient=label, kind=kind, met=all(s >= 1.0 for s in sc), scale=sc, reach=ra,
                         acts=acts, mounts=mounts, moves=moves,
                         inv_kappa=[d.metrics[f"{m}.worst_inv_kappa"] for m in ("lower", "upper")],
-                        binding=" ".join(bind) or "-", seconds=sec))
+                        binding=" ".join(bind) or "-", seconds=sec,
+                        exports=exports(d) if export else "-"))
     return out
 
 
@@ -132,7 +147,8 @@ def fmt_row(r) -> str:
     return (f"{r['patient']:<20} {r['kind']:<6} {'yes' if r['met'] else 'no':<3} "
             f"{r['scale'][0]:5.2f} {r['scale'][1]:5.2f}  [{lo}]  [{up}]  {r['acts']:<23} "
             f"{r['mounts']:<8} {r['moves']:<12} {r['inv_kappa'][0]:5.3f} {r['inv_kappa'][1]:5.3f}  "
-            f"{r['seconds']:6.1f}  {r['binding']}")
+            f"{r['seconds']:6.1f}  {r['exports'][:3]:<3}  {r['binding']}"
+            + (f"  ({r['exports']})" if r['exports'].startswith("no") else ""))
 
 
 def main() -> None:
@@ -140,19 +156,25 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="the example and 2 synthetic patients")
     ap.add_argument("--patients", type=int, default=None, help="synthetic patients (default 22, quick 2)")
     ap.add_argument("--budget", type=float, default=1.0)
+    ap.add_argument("--prescription", default="default",
+                    help="preset or file the 'after' run designs for (e.g. ellipsoid: today's task space)")
+    ap.add_argument("--no-export", action="store_true", help="skip building the parts of each design")
     ap.add_argument("--before", action="store_true", help="also run today's search (fixed rings, "
                     "L16-50-150, shared mounts) at the same task space")
     args = ap.parse_args()
     n = args.patients if args.patients is not None else (2 if args.quick else 22)
+    presc = load_prescription(args.prescription)
     header = (f"{'patient':<20} {'run':<6} {'met':<3} {'S_lo':>5} {'S_up':>5}  "
               f"{'lower reach x y z rx ry rz':<31}  {'upper reach x y z rx ry rz':<31}  "
               f"{'actuators lower/upper':<23} {'mounts':<8} {'rings mm':<12} {'1/k_l':>5} {'1/k_u':>5}  "
-              f"{'time s':>6}  binding")
+              f"{'time s':>6}  exp  binding")
     lines = [f"# feasibility benchmark, {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, "
              f"{cpu_model()}, {os.cpu_count()} cores, load average at start "
-             f"{' '.join(f'{v:.1f}' for v in os.getloadavg())}, budget {args.budget}",
-             "# reach: fraction of the default prescription's semi-axis reached along each axis "
-             "(min of both signs); rings: pelvic/mid/upper moves from the fitted heights",
+             f"{' '.join(f'{v:.1f}' for v in os.getloadavg())}, budget {args.budget}, "
+             f"prescription {presc.name} (modes combined: {presc.combine})",
+             "# reach: fraction of the prescription's semi-axis reached along each axis "
+             "(min of both signs); rings: pelvic/mid/upper moves from the fitted heights; "
+             "exp: every part builds and passes the print checks (parts.build_parts)",
              header]
     print("\n".join(lines), flush=True)
     rows = []
@@ -165,7 +187,8 @@ def main() -> None:
             if kw:
                 make_torso(anthropometric_params(**kw)).save(path, units="mm")
             try:
-                rs = run_one(label, path, bool(kw), args.budget, args.before)
+                rs = run_one(label, path, bool(kw), args.budget, args.before, presc,
+                             not args.no_export)
             except Exception as e:  # a benchmark row, not a crash: say what failed
                 print(f"{label:<20} failed: {type(e).__name__}: {e}", flush=True)
                 lines.append(f"{label:<20} failed: {type(e).__name__}: {e}")
@@ -180,13 +203,16 @@ def main() -> None:
         if rr:
             met = sum(r["met"] for r in rr)
             ex = [r for r in rr if r["patient"] == "example"]
-            s = (f"# {kind}: prescription met {met}/{len(rr)} ({met / len(rr):.0%}); example "
+            ex_ok = sum(r["exports"] == "yes" for r in rr)
+            s = (f"# {kind}: prescription met {met}/{len(rr)} ({met / len(rr):.0%}); "
+                 f"exports {ex_ok}/{len(rr)}; example "
                  f"{'met' if ex and ex[0]['met'] else 'not met'}; median time "
                  f"{np.median([r['seconds'] for r in rr]):.1f} s; load average at end "
                  f"{' '.join(f'{v:.1f}' for v in os.getloadavg())}")
             print(s)
             lines.append(s)
-    out = ROOT / "benchmarks" / "results" / ("feasibility_quick.txt" if args.quick else "feasibility.txt")
+    tag = "" if args.prescription == "default" else "_" + re.sub(r"\W+", "_", Path(args.prescription).stem)
+    out = ROOT / "benchmarks" / "results" / (("feasibility_quick" if args.quick else "feasibility") + tag + ".txt")
     out.write_text("\n".join(lines) + "\n")
     print(f"wrote {out}")
 

@@ -272,23 +272,15 @@ def optimise_brace(rings: RingSet, *, scan=None, prescription: Prescription | st
         raise DesignError("no ring heights and catalogue actuator can span the rings; widen the ring "
                           "windows or add an actuator of a fitting length")
     combos.sort(key=lambda c: -c[0])
-    # the screen ranks ring heights well but over-rates long actuators (it leaves the trunk
-    # out, and long legs wrap the trunk): the combinations searched are the best of distinct
-    # actuator pairs
-    top, pairs = [], set()
-    for c in combos:
-        if (c[4], c[5]) not in pairs:
-            top.append(c)
-            pairs.add((c[4], c[5]))
-        if len(top) >= opt.top_k:
-            break
+    top = _diverse_top(combos, opt.top_k)
 
     # 3. full searches
     runs = []
-    n_runs = len(top) + (1 if opt.mounts == "auto" else 0)
+    n_sep = min(len(top), 2) if opt.mounts == "auto" else 0
+    n_runs = len(top) + n_sep
     b_run = budget / n_runs
 
-    def run(c, shared: bool):
+    def run(c, shared: bool, run_seed: int):
         _, p, k, u, fl, fu = c
         rs = RingSet(ring_opts["pelvic"][p], ring_opts["mid"][k], ring_opts["upper"][u], rings.source)
         a_lo = _pick_gear(fams[fl][1], pref_ratio)
@@ -298,21 +290,23 @@ def optimise_brace(rings: RingSet, *, scan=None, prescription: Prescription | st
         d = optimise_anchors(rs, a_lo, tasks["lower"], load, task_upper=tasks["upper"],
                              actuator_upper=a_up, requirements=req_run,
                              layout=dataclasses.replace(lay, shared_mid=shared), objective=objective,
-                             seed=seed, budget=b_run, threads=threads, suggest_actuators=False,
+                             seed=run_seed, budget=b_run, threads=threads, suggest_actuators=False,
                              baseline=True)
         rec = {"rings": _combo_words(cands, p, k, u), "ring_index": [p, k, u],
                "actuators": [a_lo.name, a_up.name], "mounts": "shared" if shared else "separate",
                "scale": [d.metrics[f"{m}.scale"] for m in MODULES],
                "worst_inv_kappa": [d.metrics[f"{m}.worst_inv_kappa"] for m in MODULES],
-               "mount_rules": mount_rule_check(d),
+               "mount_rules": mount_rule_check(d), "seed": run_seed,
                "seconds": time.perf_counter() - ts}
         runs.append((d, rec))
         return d
 
     shared_first = opt.mounts in ("auto", "shared")
+    done = 0
     for ci, c in enumerate(top):
-        tick("search", ci, n_runs, float("nan"))
-        run(c, shared_first)
+        tick("search", done, n_runs, float("nan"))
+        run(c, shared_first, seed + ci)
+        done += 1
     best_d, best_rec = max(runs, key=lambda r: _value(r[0]))
     mount_reason = f"{opt.mounts} middle mounts requested" if opt.mounts != "auto" else ""
     if opt.mounts == "auto":
@@ -320,17 +314,27 @@ def optimise_brace(rings: RingSet, *, scan=None, prescription: Prescription | st
             mount_reason = ("shared middle mounts (18 parts) already meet the prescription; separate "
                             "mounts were not needed")
         else:
-            tick("search", n_runs - 1, n_runs, float("nan"))
-            c = top[[r[1] for r in runs].index(best_rec)]
-            d_sep = run(c, False)
-            vs, vh = _value(d_sep), _value(best_d)
+            best_shared = best_d
+            # separate mounts on the best shared combinations, best first: a module's middle
+            # joints then move freely of the other module's
+            order = sorted(range(len(top)), key=lambda i: _value(runs[i][0]), reverse=True)
+            for i in order[:n_sep]:
+                tick("search", done, n_runs, float("nan"))
+                run(top[i], False, seed + len(top) + i)
+                done += 1
+                if _value(runs[-1][0])[0] == 2:
+                    break
+            sep = [r for r in runs if r[1]["mounts"] == "separate"]
+            d_sep, rec_sep = max(sep, key=lambda r: _value(r[0]))
+            vs, vh = _value(d_sep), _value(best_shared)
             if vs > vh:
                 mount_reason = (f"separate middle mounts (24 parts): modules met {vs[0]}/2, objective "
                                 f"{vs[1]:.3f}, vs shared {vh[0]}/2, {vh[1]:.3f}")
-                best_d, best_rec = d_sep, runs[-1][1]
+                best_d, best_rec = d_sep, rec_sep
             else:
                 mount_reason = (f"shared middle mounts (18 parts): separate mounts reached no more "
                                 f"(met {vs[0]}/2, objective {vs[1]:.3f} vs {vh[0]}/2, {vh[1]:.3f})")
+    tick("search", n_runs, n_runs, float("nan"))
     met = _value(best_d)[0] == 2
 
     # 4. evaluated fixes
@@ -385,6 +389,22 @@ def optimise_brace(rings: RingSet, *, scan=None, prescription: Prescription | st
                      "total": time.perf_counter() - t0},
     }
     return dataclasses.replace(final, metrics=metrics, provenance=prov)
+
+
+def _diverse_top(combos: list, k: int) -> list:
+    """The ``k`` combinations (value, p, k_mid, u, f_lo, f_up), best first, searched in full:
+    each new one differs from every one taken in its middle ring or its actuator pair. The
+    screen ranks ring heights and actuators only roughly (symmetric layouts, a thinner trunk: on
+    the example a ring pair and actuator it ranked below its top 20 for the upper module reached
+    scale 1 in a full search), so the searches are spread over distinct choices rather than spent
+    on near-duplicates."""
+    top = []
+    for c in combos:
+        if all(c[2] != t[2] or (c[4], c[5]) != (t[4], t[5]) for t in top):
+            top.append(c)
+        if len(top) >= k:
+            break
+    return top or combos[:1]
 
 
 def _pair_set(rings: RingSet, m: str, r_lo, r_up) -> RingSet:
