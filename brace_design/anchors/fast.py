@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..kinematics.interference import segment_band_distance
+from ..kinematics.interference import segment_band_distance, trunk_points
 from ..kinematics.pose import pose_to_matrix
 from ..kinematics.taskspace import displaced_pose, sample_task_space
 from ..model import ActuatorSpec, RingSet, TaskSpace
@@ -225,6 +225,9 @@ class ModuleProblem:
         # leg-torso (m): body surface (axis - radius) to the trunk
         s = tr + self.frac[:, None, None, None] * (L - 2 * tr)                  # (F, P, N, 6)
         pts = A[:, None] + s[..., None] * u                                     # (F, P, N, 6, 3)
+        # the trunk follows the rings (kinematics.interference.trunk_points): poses first
+        pts = np.moveaxis(trunk_points(np.moveaxis(pts, 2, 0), self.R, self.p,
+                                       self.T_home[:3, :3], self.T_home[:3, 3]), 0, 2)
         pts_P = pts @ self.R_lo.T + self.p_lo
         dt = self.trunk(pts_P).min(axis=(0, -1))
         raw[..., 3] = dt - act.body_diameter / 2 - req.torso_margin

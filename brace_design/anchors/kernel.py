@@ -164,6 +164,10 @@ def evaluate_module(A, B, R, p, Rq, R_home, p_home, R_lo, p_lo, frac, pairs,
     JT = np.empty((6, 6))
     Minv = np.empty((6, 6))
     pt = np.empty(3)
+    X = np.empty(3)
+    xk = np.empty(3)
+    xn = np.empty(3)
+    zh = max(p_home[2], 1e-9)
     for ip in range(P):
         # home leg directions = U-joint axes (ModuleGeometry default)
         for k in range(6):
@@ -216,13 +220,27 @@ def evaluate_module(A, B, R, p, Rq, R_home, p_home, R_lo, p_lo, frac, pairs,
                 for c in range(3):
                     P1[k, c] = A[ip, k, c] + trim * U[k, c]
                     Q1[k, c] = A[ip, k, c] + (L - trim) * U[k, c]
-                # leg body points -> patient frame -> trunk distance
+                # leg body points -> the trunk where it is at home (it follows the rings:
+                # kinematics.interference.trunk_points, three fixed-point steps) -> patient
+                # frame -> trunk distance
                 for f in range(F):
                     s_f = trim + frac[f] * (L - 2 * trim)
                     for c in range(3):
+                        X[c] = A[ip, k, c] + s_f * U[k, c]
+                        xk[c] = X[c]
+                    for it in range(3):
+                        tz = min(max(xk[2] / zh, 0.0), 1.0)
+                        for c in range(3):
+                            dd = p[n, c] - xk[c]
+                            for j in range(3):
+                                dd += Rq[n, c, j] * (xk[j] - p_home[j])
+                            xn[c] = X[c] - tz * dd
+                        for c in range(3):
+                            xk[c] = xn[c]
+                    for c in range(3):
                         v = p_lo[c]
                         for j in range(3):
-                            v += R_lo[c, j] * (A[ip, k, j] + s_f * U[k, j])
+                            v += R_lo[c, j] * xk[j]
                         pt[c] = v
                     if torso_kind == 0:
                         d = _grid_distance(pt[0], pt[1], pt[2], grid, g_origin, g_upper, g_spacing)

@@ -74,7 +74,10 @@ def test_kernel_matches_the_numpy_path(trunk_kind):
     w = module_wrenches(RINGS, load)
     sides = np.zeros((2, 5), bool)      # (passes, fails) seen per constraint
     for m in ("lower", "upper"):
-        prob = ModuleProblem(RINGS, m, ACT, TASKS[m], w[m], Requirements(), trunk,
+        # no torso margin: these layouts sit within 5 mm of the trunk at their centre, and with
+        # the trunk following the rings no displaced pose takes them further away, so at the
+        # default margin the torso column would never pass
+        prob = ModuleProblem(RINGS, m, ACT, TASKS[m], w[m], Requirements(torso_margin=0.0), trunk,
                              stiffness=load.stiffness, n_dirs=16).with_safety(load.safety_factor)
         assert prob.path == "kernel"
         A, B = dec.anchors[m]

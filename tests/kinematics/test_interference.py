@@ -140,3 +140,26 @@ def test_cross_module_distance_sees_a_planted_crossing(design):
     assert d[0, 0] < 1e-9 and tuple(pair[0, 0]) == (2, 4)
     d0, _ = cross_module_leg_distances(lo, up, Tl, displaced_pose(up.T_home, home))
     assert d0[0, 0] > 0.02           # the symmetric design's modules are well apart
+
+
+def test_trunk_points_invert_the_trunk_following_the_rings():
+    # forward model, written independently: a trunk point x at home moves by t(x) = z / z_home of
+    # what a point fixed to the upper ring moves; trunk_points must recover x from where it went
+    from brace_design.kinematics.interference import trunk_points
+    from brace_design.kinematics.pose import pose_to_matrix
+    rng = np.random.default_rng(4)
+    R0, p0 = np.eye(3), np.array([0.0, 0.0, 0.16])
+    q = np.array([[0.02, -0.02, 0.01, np.deg2rad(6), np.deg2rad(-6), np.deg2rad(10)]])
+    D = pose_to_matrix(q)[0]
+    R, p = D[:3, :3] @ R0, p0 + D[:3, 3]
+    x = rng.uniform([-0.15, -0.12, 0.0], [0.15, 0.12, 0.16], (200, 3))
+    t = np.clip(x[:, 2] / p0[2], 0, 1)[:, None]
+    X = x + t * (p + (x - p0) @ (R @ R0.T).T - x)
+    got = trunk_points(X[None], R[None], p[None], R0, p0)[0]
+    assert np.abs(got - x).max() < 1e-3                       # 3 fixed-point steps: < 1 mm
+    assert np.abs(trunk_points(X[None], R[None], p[None], R0, p0, iterations=12)[0] - x).max() < 1e-7
+    # at the lower ring (z = 0) nothing moves; a pure sideways shift is exact after one step
+    assert np.allclose(trunk_points(np.array([[[0.1, 0, 0]]]), R[None], p[None], R0, p0), [0.1, 0, 0])
+    Rs, ps = np.eye(3)[None], (p0 + [0.02, 0, 0])[None]
+    y = trunk_points(np.array([[[0.1, 0.0, 0.08]]]), Rs, ps, R0, p0, iterations=1)
+    assert np.allclose(y, [[[0.09, 0.0, 0.08]]])
