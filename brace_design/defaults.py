@@ -39,7 +39,7 @@ SIM_AMPLITUDE = 3.0         # deg for rotations, mm for translations
 SIM_FREQ = 0.5              # Hz, the test motion's highest automatic frequency
 SIM_RATE = 1000.0           # controller rate, Hz
 # Proportional gain of the test controller, V/m: a loop bandwidth kp * v0 / V of 4 rad/s with the
-# 150:1 L16 (8 mm/s at 12 V). Measured on the example's wide design (slow flexion at 0.1 Hz, load
+# 150:1 L16 (8 mm/s at 12 V). Measured on the example's wide design (uncalibrated pots, slow flexion, load
 # on): 3000 V/m left 2.1 mm tracking error, 6000 V/m 1.5 mm, 12000 V/m 1.2 mm.
 SIM_KP = 6000.0
 SIM_TIMESTEP = 0.001        # s

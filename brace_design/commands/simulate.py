@@ -55,6 +55,9 @@ def register(app: typer.Typer) -> None:
         kp: float = typer.Option(D.SIM_KP, "--kp", help="Proportional gain (V/m) of the test controller."),
         gravity: str = typer.Option("standing", "--gravity", help="standing, supine, prone or none."),
         timestep: float = typer.Option(0.001, "--timestep", help="MuJoCo timestep (s)."),
+        uncalibrated: bool = typer.Option(
+            False, "--uncalibrated", help="Potentiometers as delivered (a bow of up to 2 % of the "
+            "stroke) instead of calibrated at assembly (5 % of that bow left)."),
         seed: int = typer.Option(0, "--seed", help="Sensor-noise seed."),
         quiet: bool = typer.Option(False, "--quiet", "-q", help="No table."),
         force: bool = typer.Option(False, "--force", help=FORCE_HELP),
@@ -65,6 +68,7 @@ def register(app: typer.Typer) -> None:
 
         opts = SimulateOptions(duration_s=duration, motion=motion, amplitude=amplitude,
                                freq_hz=freq, mirror=mirror, rate_hz=rate_hz, kp=kp, seed=seed,
-                               gravity=gravity, timestep_s=timestep)
+                               gravity=gravity, timestep_s=timestep,
+                               calibrated_sensors=not uncalibrated)
         run_simulate(design, out, opts, show=None if quiet else (
             lambda s: _table(Console(highlight=False), s, out)), force=force)

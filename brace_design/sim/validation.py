@@ -52,9 +52,11 @@ class SimLimit:
 SIM_LIMITS = {
     "tracking": SimLimit(
         "simulated tracking error", 2.0, "mm",
-        "largest |true - commanded| leg length. The L16's potentiometer is linear to 2 % of stroke "
-        "(1-2 mm), so a controller cannot be judged finer than that; beyond 2 mm on a leg the ring "
-        "pose is off by about a degree and the corrective load is no longer the prescribed one"),
+        "largest |true - commanded| leg length. Beyond 2 mm on a leg the ring pose is off by about "
+        "a degree and the corrective load is no longer the prescribed one. The run assumes the "
+        "potentiometers calibrated at assembly (SensorOptions.pot_calibrated): the L16's is linear "
+        "only to 2 % of its stroke, 2 mm on a 100 mm stroke, which uncalibrated would take the "
+        "whole limit (simulate --uncalibrated shows it)"),
     "saturation": SimLimit(
         "simulated voltage saturation", 10.0, "% of the time",
         "share of the run the worst leg's motor sits at the supply voltage. Brief saturation at a "

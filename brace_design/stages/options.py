@@ -388,6 +388,9 @@ class SimulateOptions:
     seed: int = 0
     gravity: str = "standing"
     timestep_s: float = D.SIM_TIMESTEP
+    #: potentiometers calibrated against a gauge at assembly (docs/sim.md): an uncalibrated L16
+    #: pot bows up to 2 % of its stroke, 2 mm on a 100 mm stroke, the whole tracking limit
+    calibrated_sensors: bool = True
 
     def __post_init__(self) -> None:
         _seed(self)

@@ -21,6 +21,7 @@ from ..io import atomic_output_dir, atomic_write_text, check_output_dir, dumps_j
 from ..report.sim import sim_plots
 from ..results import SimSummary
 from ..sim import SimOptions
+from ..sim.options import SensorOptions
 from ..sim.validation import run_test_motion, sim_figures, test_motion_frequency
 from .options import SimulateOptions
 
@@ -32,6 +33,7 @@ def summary_of(log, o: SimulateOptions, design: model.BraceDesign) -> dict:
     supply = np.repeat([design.lower.actuator.supply_voltage, design.upper.actuator.supply_voltage], 6)
     return {"status": log.status, "stop_time_s": log.stop_time, "cause": log.cause,
             "motion": o.motion, "amplitude": o.amplitude, "freq_hz": o.freq_hz,
+            "calibrated_sensors": o.calibrated_sensors,
             "duration_s": float(log.t[-1]) if len(log.t) else 0.0,
             "peak_loop_violation_mm": float(log.violation.max() * 1000),
             "tracking_rms_mm": [float(x) for x in np.sqrt((err**2).mean(0)) * 1000],
@@ -67,7 +69,8 @@ def run_simulate(design_path: str | Path, out: str | Path, options: SimulateOpti
     log, sim = run_test_motion(design, motion=o.motion, amplitude=o.amplitude, freq=o.freq_hz,
                                duration=o.duration_s, mirror=o.mirror, rate_hz=o.rate_hz, kp=o.kp,
                                seed=o.seed,
-                               options=SimOptions(timestep=o.timestep_s, gravity=o.gravity))
+                               options=SimOptions(timestep=o.timestep_s, gravity=o.gravity,
+                                                  sensors=SensorOptions(pot_calibrated=o.calibrated_sensors)))
     figures = sim_figures(log, design)
     summary = {**summary_of(log, o, design), "figures": figures.as_dict()}
     with atomic_output_dir(out, force=force, command="simulate", inputs=[design_path]) as tmp:
