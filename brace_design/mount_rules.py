@@ -25,6 +25,7 @@ cone cutting through the web, the exact clevis clash, the print checks).
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
@@ -33,8 +34,10 @@ import numpy as np
 
 from .errors import DesignError
 from .model import ActuatorSpec, BraceDesign, Ring
-from .parts.mount import ACCESS_LENGTH, access_radius
-from .parts.options import PartOptions
+from .parts.axes import joint_axes
+from .parts.geometry import RingCurve
+from .parts.options import ACCESS_LENGTH, PartOptions, access_radius
+from .parts.ring import choose_cuts
 
 #: Margin columns of :func:`mount_rule_margins`, in order (all metres, >= 0 = the rule holds).
 #:
@@ -51,8 +54,15 @@ from .parts.options import PartOptions
 #: * ``wall``: the band's own room for a countersunk ring bolt: the smaller of
 #:   ``thickness - (countersink depth + min_wall)`` and ``band_width - (countersink diameter +
 #:   2 min_wall)`` (a property of the ring and fastener, the same for every mount on it);
+#: * ``joint_clash``: with the joint axes, the clearance between one joint's clevis box and the
+#:   other joints' U-joint swing and pin-access capsules (1 m without axes or with one joint);
+#: * ``web_room``: with the joint axes, how far the best point of the mount's nominal pad (its
+#:   top face, ``bolt_room`` either side of the mount angle, the band's height) lies outside
+#:   every joint's free space -- behind the joint's clevis floor or beyond the plane tangent to
+#:   its free cone -- minus ``min_web_room`` (1 m without axes). Negative: the leg aims at its
+#:   own pad and the web cannot reach the pad beside it.
 MARGIN_COLUMNS = ("standoff_min", "standoff_max", "reach", "lever_arm", "joint_gap", "spacing",
-                  "wall", "joint_clash")
+                  "wall", "joint_clash", "web_room")
 
 #: What to change when a column is negative (for error messages).
 FIXES = {
@@ -64,6 +74,8 @@ FIXES = {
     "spacing": "move the mounts apart along the ring",
     "wall": "use a smaller fastener or a thicker/wider ring",
     "joint_clash": "move the mount's two joints further apart or use separate mounts",
+    "web_room": "move the joint so its leg does not aim at its own pad (change its height or "
+                "standoff, or the mount's angle)",
 }
 
 #: Not applicable (a mount with one joint, a ring with one mount): a margin far from binding.
@@ -111,6 +123,12 @@ class MountRules:
     swing_radius: radius the U-joint sweeps about its pin.
     clevis_half_width: half the clevis width along its pin (ears and slot).
     slot_width: the U-joint block's width between the ears.
+    pad_top: the pad's top face above the band's outer surface (print tolerance + pad).
+    min_web_room: how far (m) some point of the pad must lie outside the legs' free space for
+        the web to join clevis and pad (``web_room``); measured on random layouts, see
+        docs/parts.md.
+    free_cone_margin: half-angle added to a leg's largest bend to size its free cone (rad).
+    default_half_angle: free-cone half-angle assumed when only the axes are given (rad).
     """
 
     actuator: str
@@ -135,6 +153,10 @@ class MountRules:
     swing_radius: float
     clevis_half_width: float
     slot_width: float
+    pad_top: float = 4.1e-3
+    min_web_room: float = 0.0
+    free_cone_margin: float = float(np.deg2rad(8.0))
+    default_half_angle: float = float(np.deg2rad(20.0))
 
     columns = MARGIN_COLUMNS
 
@@ -181,7 +203,9 @@ class MountRules:
                    countersink_diameter=float(dk), access_radius=float(access_r),
                    access_length=ACCESS_LENGTH, swing_radius=opts.swing_radius,
                    clevis_half_width=opts.ujoint_width / 2 + opts.ear_thickness,
-                   slot_width=opts.ujoint_width)
+                   slot_width=opts.ujoint_width,
+                   pad_top=opts.print_tolerance + opts.pad_thickness,
+                   free_cone_margin=float(opts.free_cone_margin))
 
     @classmethod
     def for_design(cls, design: BraceDesign, options: PartOptions | None = None) -> "MountRules":
@@ -238,7 +262,8 @@ def arc_length(ring: Ring, theta: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 def mount_rule_margins(rules: MountRules, ring: Ring, theta: np.ndarray, standoff: np.ndarray,
-                       dz: np.ndarray, axis: np.ndarray | None = None) -> np.ndarray:
+                       dz: np.ndarray, axis: np.ndarray | None = None,
+                       half_angle: np.ndarray | None = None) -> np.ndarray:
     """Margins (m, >= 0 = ok) of the mounts on one ring against ``rules``.
 
     theta (..., n): mount angles (rad, ring frame); standoff (..., n) or per joint (..., n, k):
@@ -246,7 +271,9 @@ def mount_rule_margins(rules: MountRules, ring: Ring, theta: np.ndarray, standof
     ring's mid-plane (m), NaN for unused slots (a one-joint mount next to two-joint ones);
     axis (..., n, k, 3), optional: unit joint axes (along the leg, ring frame) -- with them
     ``standoff_min`` uses each joint's real radial tilt, without them the rules'
-    ``max_radial_tilt`` worst case. Leading dimensions are batch dimensions (e.g. a population);
+    ``max_radial_tilt`` worst case; half_angle (..., n, k), optional with ``axis``: each leg's
+    free-cone half-angle (rad; largest bend + ``free_cone_margin``, as ``parts.mount`` sizes
+    it), default ``rules.default_half_angle``. Leading dimensions are batch dimensions (e.g. a population);
     ``spacing`` is taken among the n mounts of a batch entry, so pass every mount of the ring.
     Returns (..., n, len(MARGIN_COLUMNS)), columns :data:`MARGIN_COLUMNS`. Vectorised: no Python
     loop over mounts.
@@ -298,6 +325,12 @@ def mount_rule_margins(rules: MountRules, ring: Ring, theta: np.ndarray, standof
         clash = np.full(theta.shape, NOT_APPLICABLE)
     else:
         clash = _clash(rules, ring, theta, st, dz, u)
+    if axis is None:
+        room = np.full(theta.shape, NOT_APPLICABLE + rules.min_web_room)
+    else:
+        beta = (np.full(dz.shape, rules.default_half_angle) if half_angle is None
+                else np.broadcast_to(np.asarray(half_angle, float), dz.shape))
+        room = _web_room(rules, ring, theta, st, np.where(used, dz, 0.0), u, beta, used)
     cols = [
         worst(st - need),
         worst(rules.standoff_max - st),
@@ -307,6 +340,7 @@ def mount_rule_margins(rules: MountRules, ring: Ring, theta: np.ndarray, standof
         near - rules.min_mount_spacing,
         np.full(theta.shape, wall),
         clash,
+        room - rules.min_web_room,
     ]
     return np.stack(cols, axis=-1)
 
@@ -358,6 +392,43 @@ def _clash(rules: MountRules, ring: Ring, theta, st, dz, u, n_s: int = 12) -> np
     return out
 
 
+def _web_room(rules: MountRules, ring: Ring, theta, st, dz, u, beta, used,
+              n_s: int = 9, n_z: int = 5) -> np.ndarray:
+    """(..., n) how far (m) the best of n_s x n_z points on the nominal pad's top face lies
+    outside the free space of every used joint of its mount, the two half-spaces
+    ``parts.mount._convex_web`` builds the web in: behind the clevis floor,
+    ``-u . v - swing_radius``, or beside the free cone on the pad's side,
+    ``sigma f . v cos(beta) - u . v sin(beta) - swing_radius`` (v = point - joint centre,
+    sigma = the side of the pad's nominal centre)."""
+    c = _points(ring, theta[..., None], ring.thickness + st, dz)                 # (..., n, k, 3)
+    e, f = _clevis_frames(ring, theta, u)
+    # pad sample points: arc offsets within +-bolt_room (linearised in theta), band heights
+    cth, sth = np.cos(theta), np.sin(theta)
+    r_out = ring.thickness + rules.pad_top
+    nx, ny = ring.b * cth, ring.a * sth
+    nn = np.hypot(nx, ny)
+    # d(point)/d(theta) of the offset ellipse, numerically (its length is ds/dtheta)
+    h = 1e-5
+    dP = (_points(ring, theta + h, r_out, 0.0) - _points(ring, theta - h, r_out, 0.0)) / (2 * h)
+    dsdth = np.linalg.norm(dP, axis=-1)                                          # (..., n)
+    ds = np.linspace(-rules.bolt_room, rules.bolt_room, n_s)
+    zz = np.linspace(-ring.band_width / 2, ring.band_width / 2, n_z)
+    th_p = theta[..., None] + ds / dsdth[..., None]                              # (..., n, S)
+    P = _points(ring, th_p[..., :, None], r_out, zz)                             # (..., n, S, Z, 3)
+    P = P.reshape(P.shape[:-3] + (n_s * n_z, 3))                                 # (..., n, Q, 3)
+    p_nom = _points(ring, theta, ring.thickness + rules.pad_top / 2, 0.0)       # (..., n, 3)
+    v = P[..., None, :, :] - c[..., :, None, :]                                  # (..., n, k, Q, 3)
+    vu = np.einsum("...kqi,...ki->...kq", v, u)
+    vf = np.einsum("...kqi,...ki->...kq", v, f)
+    sig = np.sign(np.einsum("...ki,...ki->...k", p_nom[..., None, :] - c, f))
+    sig = np.where(sig == 0, 1.0, sig)
+    cb, sb = np.cos(beta)[..., None], np.sin(beta)[..., None]
+    sw = rules.swing_radius
+    ok = np.maximum(-vu - sw, sig[..., None] * vf * cb - vu * sb - sw)           # (..., n, k, Q)
+    ok = np.where(used[..., None], ok, np.inf)
+    return ok.min(axis=-2).max(axis=-1)
+
+
 def _points(ring: Ring, theta, radial, dz) -> np.ndarray:
     """Batched ``Ring.point`` (ring frame, m): (...) -> (..., 3)."""
     theta, radial, dz = np.broadcast_arrays(theta, radial, dz)
@@ -367,11 +438,14 @@ def _points(ring: Ring, theta, radial, dz) -> np.ndarray:
     return np.stack([ring.a * c + radial * nx / nn, ring.b * s + radial * ny / nn, dz], axis=-1)
 
 
-def design_mount_arrays(design: BraceDesign, level: str,
-                        axes: dict[tuple[str, int, str], np.ndarray] | None = None):
+def design_mount_arrays(design: BraceDesign, level: str, axes: dict | None = None,
+                        free_cone_margin: float = np.deg2rad(8.0)):
     """The mounts of ``design`` on ring ``level`` as the arrays :func:`mount_rule_margins` takes,
     measured from the joint centres themselves: (mounts, theta (n,), standoff (n, k), dz (n, k),
-    axis (n, k, 3) or None). ``axes``: (3,) joint axes keyed ``(module, leg, end)``."""
+    axis (n, k, 3) or None, half_angle (n, k) or None). ``axes`` keyed ``(module, leg, end)``:
+    (3,) joint axes, or ``parts.axes.JointAxis`` (axis and largest bend ``max_dev``, from which
+    the free-cone half-angle ``max_dev + free_cone_margin``, capped at 75 deg, as the parts
+    build it)."""
     ring = design.rings[level]
     mounts = [m for m in design.mounts if m.ring == level]
     k = max((len(m.joints) for m in mounts), default=1)
@@ -379,6 +453,7 @@ def design_mount_arrays(design: BraceDesign, level: str,
     stand = np.full((len(mounts), k), np.nan)
     dz = np.full((len(mounts), k), np.nan)
     ax = np.zeros((len(mounts), k, 3))
+    beta = np.full((len(mounts), k), np.nan)
     for i, m in enumerate(mounts):
         ths = []
         for j, jt in enumerate(m.joints):
@@ -388,26 +463,34 @@ def design_mount_arrays(design: BraceDesign, level: str,
             stand[i, j] = _standoff_of(ring, p, th)
             dz[i, j] = p[2]
             if axes is not None:
-                ax[i, j] = axes[(jt.module, jt.leg, jt.end)]
+                a = axes[(jt.module, jt.leg, jt.end)]
+                if hasattr(a, "max_dev"):
+                    beta[i, j] = min(a.max_dev + free_cone_margin, np.deg2rad(75.0))
+                    a = a.axis
+                ax[i, j] = a
         theta[i] = float(np.angle(np.mean(np.exp(1j * np.array(ths))))) % (2 * np.pi)
     stand = np.where(np.isfinite(stand), stand, 0.0)
-    return mounts, theta, stand, dz, (ax if axes is not None else None)
+    has_beta = axes is not None and bool(np.isfinite(beta[np.isfinite(dz)]).all())
+    return (mounts, theta, stand, dz, (ax if axes is not None else None),
+            (np.where(np.isfinite(beta), beta, 0.0) if has_beta else None))
 
 
-def check_mounts(rules: MountRules, design: BraceDesign,
-                 axes: dict[tuple[str, int, str], np.ndarray] | None = None,
+def check_mounts(rules: MountRules, design: BraceDesign, axes: dict | None = None,
                  raise_on_violation: bool = True) -> dict[str, np.ndarray]:
     """Every mount of ``design`` against ``rules``: raises :class:`DesignError` naming the rule
     broken by the most and the mount breaking it most (with by how much and the fix); returns the margins per ring
-    (n_mounts_on_ring, len(MARGIN_COLUMNS)). ``axes``: (3,) joint axes keyed ``(module, leg,
-    end)`` in the ring frame (e.g. from ``parts.axes.joint_axes``), or None for the worst-case
-    radial tilt. ``raise_on_violation=False``: only return the margins."""
+    (n_mounts_on_ring, len(MARGIN_COLUMNS)). ``axes`` keyed ``(module, leg, end)``, ring frame:
+    ``parts.axes.joint_axes(design)`` (axes and largest bends: every column evaluated as the
+    parts build), bare (3,) axes (free cones at ``default_half_angle``), or None (worst-case
+    radial tilt; ``joint_clash`` and ``web_room`` not evaluated -- see :func:`export_check`).
+    ``raise_on_violation=False``: only return the margins."""
     out = {}
     for ring in design.rings:
-        mounts, theta, stand, dz, ax = design_mount_arrays(design, ring.level, axes)
+        mounts, theta, stand, dz, ax, beta = design_mount_arrays(design, ring.level, axes,
+                                                                 rules.free_cone_margin)
         if not mounts:
             continue
-        M = mount_rule_margins(rules, ring, theta, stand, dz, ax)
+        M = mount_rule_margins(rules, ring, theta, stand, dz, ax, beta)
         if raise_on_violation and (M < 0).any():
             # the worst violation: the rule broken by the most, on the mount that breaks it most
             c = int(np.argmin(M.min(axis=0)))
@@ -418,6 +501,51 @@ def check_mounts(rules: MountRules, design: BraceDesign,
                               f"{FIXES[name]}")
         out[ring.level] = M
     return out
+
+
+def check_layout(design: BraceDesign) -> None:
+    """The mounts' bookkeeping: unique names, known rings, every joint once, on its module's
+    ring and at its module's anchor. Raises :class:`DesignError` naming the mount."""
+    names = [m.name for m in design.mounts]
+    dup = {n for n in names if names.count(n) > 1}
+    if dup:
+        raise DesignError(f"mount name(s) {sorted(dup)} used twice; give every mount its own name")
+    seen: dict[tuple, str] = {}
+    for m in design.mounts:
+        if m.ring not in ("pelvic", "mid", "upper"):
+            raise DesignError(f"{m.name}: ring {m.ring!r} is not pelvic, mid or upper")
+        for j in m.joints:
+            key = (j.module, j.leg, j.end)
+            if key in seen:
+                raise DesignError(f"{m.name}: joint {key} is also carried by {seen[key]}")
+            seen[key] = m.name
+            mod = design.module(j.module)
+            want_ring = {("lower", "base"): "pelvic", ("lower", "platform"): "mid",
+                         ("upper", "base"): "mid", ("upper", "platform"): "upper"}[(j.module, j.end)]
+            if m.ring != want_ring:
+                raise DesignError(f"{m.name}: the {j.module} {j.end} joint belongs on the "
+                                  f"{want_ring} ring, not {m.ring}")
+            anchor = (mod.p_base if j.end == "base" else mod.p_platform)[j.leg]
+            if np.linalg.norm(anchor - j.p_R) > 1e-6:
+                raise DesignError(f"{m.name}: joint p_R differs from the {j.module} module's anchor "
+                                  f"{j.leg} by {np.linalg.norm(anchor - j.p_R) * 1e3:.2f} mm; "
+                                  f"regenerate the mounts")
+
+
+def check_fastener(ring: Ring, opts: PartOptions) -> None:
+    """The ring bolt's countersink and hole fit the band (thickness and width); raises
+    :class:`DesignError` naming the ring."""
+    s = opts.screw
+    dk = s.csk_dk + 2 * opts.print_tolerance
+    depth = dk / 2 - opts.hole_diameter / 2
+    if depth + opts.min_wall > ring.thickness or opts.hole_diameter >= ring.thickness:
+        raise DesignError(f"ring_{ring.level}: {s.name} fastener is too large for the "
+                          f"{ring.thickness * 1e3:.1f} mm thick ring (its countersink needs "
+                          f"{(depth + opts.min_wall) * 1e3:.1f} mm); use a smaller fastener or a "
+                          f"thicker ring")
+    if dk + 2 * opts.min_wall > ring.band_width:
+        raise DesignError(f"ring_{ring.level}: {s.name} countersink ({dk * 1e3:.1f} mm) does not "
+                          f"fit the {ring.band_width * 1e3:.0f} mm band; use a smaller fastener")
 
 
 def describe(rules: MountRules, column: str, ring: Ring | None = None) -> str:
@@ -436,6 +564,8 @@ def describe(rules: MountRules, column: str, ring: Ring | None = None) -> str:
         "joint_gap": f"joints of one mount >= {mm(rules.joint_gap)} apart in height",
         "spacing": f"mount centres >= {mm(rules.min_mount_spacing)} apart along the band",
         "joint_clash": "one joint's clevis must clear the other's U-joint swing and pin access",
+        "web_room": f"the leg's free space must leave a pad point >= {mm(rules.min_web_room)} "
+                    "outside it for the web",
         "wall": f"the {rules.fastener} countersink needs {mm(rules.countersink_depth)} depth and "
                 f"{mm(rules.countersink_diameter)} width plus {mm(rules.min_wall)} walls",
     }[column]
@@ -457,3 +587,99 @@ def _standoff_of(ring: Ring, p: np.ndarray, theta: float) -> float:
     n = np.array([ring.b * c, ring.a * s])
     n /= np.linalg.norm(n)
     return float((p[:2] - ring.point(theta, ring.thickness)[:2]) @ n)
+
+
+#: What :func:`export_check` does not evaluate (the built solids decide), with the rate measured
+#: by ``tests/parts/test_mount_property.py -m slow`` (see docs/parts.md).
+RESIDUAL_RISK = ("not evaluated without building: wall thickness and STL precision of the "
+                 "built solids, exact part overlaps; the occupied band arcs for the ring's "
+                 "opening and splits are estimated (bolt_room either side of each mount)")
+
+
+@dataclass(frozen=True)
+class ExportCheck:
+    """Verdict of :func:`export_check`. ok: no rule broken; reason: ``"ok"`` or the one-line
+    reason (the ``DesignError`` text the parts stage would raise); margins: per ring
+    (n_mounts, len(MARGIN_COLUMNS)) in m (empty when the layout itself is refused); residual:
+    what was not checked; seconds: wall time of the check."""
+
+    ok: bool
+    reason: str
+    margins: dict
+    residual: str
+    seconds: float
+
+
+def export_check(design: BraceDesign, options: PartOptions | None = None) -> ExportCheck:
+    """Will ``design`` export? Everything the parts stage refuses before building, without a
+    mesh boolean: the mounts' bookkeeping (:func:`check_layout`), the ring bolts' fit
+    (:func:`check_fastener`), every rule column with the joint axes and free cones the parts
+    use (``parts.axes.joint_axes``: ``joint_clash``, the tilt-dependent ``standoff_min`` and
+    ``web_room`` included), two joints on different rings whose clevises would collide, and
+    the ring's opening and splits on the estimated occupied arcs. ~0.1-0.2 s for a 24-mount
+    design (axes ~20 ms, margins ~70 ms). What it cannot see is :data:`RESIDUAL_RISK`; for
+    certainty build the parts (``parts.build_check``, seconds)."""
+    t0 = time.perf_counter()
+    opts = options or PartOptions()
+    margins: dict = {}
+
+    def verdict(ok: bool, reason: str) -> ExportCheck:
+        return ExportCheck(ok, reason, margins, RESIDUAL_RISK, time.perf_counter() - t0)
+
+    try:
+        check_layout(design)
+        for ring in design.rings:
+            check_fastener(ring, opts)
+        axes = joint_axes(design, opts.axis)
+        rules = MountRules.for_design(design, opts)
+        margins.update(check_mounts(rules, design, axes, raise_on_violation=False))
+        if any((M < 0).any() for M in margins.values()):
+            check_mounts(rules, design, axes)        # raises naming the worst violation
+        _check_cross_ring(design, rules)
+        for ring in design.rings:
+            curve = RingCurve(ring, ring.thickness)
+            busy = _busy_estimate(design, ring, rules, curve)
+            try:   # flat and axis-aligned bed orientations first: a full search is slow
+                choose_cuts(ring, f"ring_{ring.level}", busy, opts, curve, quick_fit=True)
+            except DesignError:
+                choose_cuts(ring, f"ring_{ring.level}", busy, opts, curve)
+    except DesignError as e:
+        return verdict(False, str(e))
+    return verdict(True, "ok")
+
+
+def _busy_estimate(design: BraceDesign, ring: Ring, rules: MountRules, curve: RingCurve
+                   ) -> list[tuple[float, float, str]]:
+    """Arc-length ranges (absolute, outer curve) the mounts on ``ring`` occupy, estimated as
+    ``bolt_room`` either side of the mount angle and of each joint (the pad a mount needs)."""
+    out = []
+    for m in design.mounts:
+        if m.ring != ring.level:
+            continue
+        s = [float(curve.s_of(m.theta))]
+        s += [float(curve.s_of(curve.nearest_theta(np.asarray(j.p_R)[None])[0])) for j in m.joints]
+        s = np.unwrap(np.array(s) / curve.perimeter * 2 * np.pi) * curve.perimeter / (2 * np.pi)
+        out.append((float(s.min()) - rules.bolt_room, float(s.max()) + rules.bolt_room, m.name))
+    return out
+
+
+def _check_cross_ring(design: BraceDesign, rules: MountRules) -> None:
+    """Two joints on different rings closer than two clevises' circumscribed radii plus a
+    U-joint swing: their mounts would overlap (the parts stage measures the exact overlap)."""
+    r_clevis = float(np.linalg.norm([rules.clevis_radius, rules.clevis_depth,
+                                     rules.clevis_half_width]))
+    need = 2 * r_clevis + rules.swing_radius
+    pts, names = [], []
+    for m in design.mounts:
+        T = design.rings[m.ring].T_PR
+        for j in m.joints:
+            pts.append(T[:3, :3] @ np.asarray(j.p_R) + T[:3, 3])
+            names.append((m.name, m.ring))
+    P = np.array(pts)
+    D = np.linalg.norm(P[:, None] - P[None], axis=-1)
+    for i in range(len(P)):
+        for k in range(i + 1, len(P)):
+            if names[i][1] != names[k][1] and D[i, k] < need:
+                raise DesignError(f"{names[i][0]} and {names[k][0]}: joints {D[i, k] * 1e3:.0f} mm "
+                                  f"apart on different rings, their clevises need "
+                                  f"{need * 1e3:.0f} mm; move one of the mounts")

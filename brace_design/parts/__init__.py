@@ -5,15 +5,21 @@ API: :func:`build_parts` (pure) -> :class:`PartSet`; :func:`write_kit` (files);
 :func:`ring_mass_properties` (printed mass and inertia per ring, SI). See ``docs/parts.md``.
 """
 
-from .build import Part, PartSet, build_parts
-from .checks import PrintCheckError
 from .options import FASTENERS, MATERIALS, PartOptions
 
 __all__ = ["Part", "PartSet", "build_parts", "PartOptions", "FASTENERS", "MATERIALS",
-           "PrintCheckError", "write_kit", "ring_mass_properties", "MassProperties", "bom_rows"]
+           "PrintCheckError", "build_check", "write_kit", "ring_mass_properties", "MassProperties", "bom_rows"]
 
 
-def __getattr__(name):  # lazy: the kit writer pulls in matplotlib
+def __getattr__(name):
+    # Lazy: the kit writer pulls in matplotlib, and ``build`` imports ``mount_rules``, which
+    # imports ``parts.options`` -- importing the package must not load ``build`` first.
+    if name in ("Part", "PartSet", "build_parts", "build_check"):
+        from . import build
+        return getattr(build, name)
+    if name == "PrintCheckError":
+        from .checks import PrintCheckError
+        return PrintCheckError
     if name in ("write_kit", "render_png"):
         from . import kit
         return getattr(kit, name)

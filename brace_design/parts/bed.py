@@ -36,9 +36,12 @@ def _sobol_quats(n: int) -> np.ndarray:
 _CANDS: list[np.ndarray] | None = None
 
 
-def fit_bed(points: np.ndarray, bed, margin: float = 1e-3) -> np.ndarray | None:
+def fit_bed(points: np.ndarray, bed, margin: float = 1e-3, quick: bool = False
+            ) -> np.ndarray | None:
     """(3, 3) rotation R (points -> bed axes) whose bounding box of ``R @ points`` fits ``bed``
-    (3,) less ``margin`` on every side, trying preferred orientations first; None if none fits."""
+    (3,) less ``margin`` on every side, trying preferred orientations first; None if none fits.
+    ``quick``: only the flat and axis-aligned orientations (no quasi-random ones; ~20x
+    faster when nothing fits, and None may then be a false negative)."""
     global _CANDS
     if _CANDS is None:
         _CANDS = _candidates()
@@ -48,7 +51,7 @@ def fit_bed(points: np.ndarray, bed, margin: float = 1e-3) -> np.ndarray | None:
     except (QhullError, ValueError):
         pass
     room = np.asarray(bed, float) - 2 * margin
-    for chunk in _CANDS:
+    for chunk in (_CANDS[:2] if quick else _CANDS):
         q = np.einsum("kij,nj->kni", chunk, pts)
         ext = q.max(axis=1) - q.min(axis=1)
         ok = np.all(ext <= room, axis=1)

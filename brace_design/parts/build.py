@@ -14,9 +14,8 @@ import numpy as np
 import trimesh
 from manifold3d import Manifold
 
-from ..errors import DesignError
+from ..errors import BraceDesignError, DesignError
 from ..model import BraceDesign, Ring
-# a module import (not names): mount_rules imports parts.options, so either may load first
 from .. import mount_rules
 from .axes import joint_axes
 from .checks import (check_bed, check_manifold, check_overlaps, check_stl, check_wall,
@@ -108,47 +107,6 @@ def _print_frame(solid: Manifold, R: np.ndarray) -> np.ndarray:
     return T
 
 
-def _check_mount_layout(design: BraceDesign) -> None:
-    names = [m.name for m in design.mounts]
-    dup = {n for n in names if names.count(n) > 1}
-    if dup:
-        raise DesignError(f"mount name(s) {sorted(dup)} used twice; give every mount its own name")
-    seen: dict[tuple, str] = {}
-    for m in design.mounts:
-        if m.ring not in ("pelvic", "mid", "upper"):
-            raise DesignError(f"{m.name}: ring {m.ring!r} is not pelvic, mid or upper")
-        for j in m.joints:
-            key = (j.module, j.leg, j.end)
-            if key in seen:
-                raise DesignError(f"{m.name}: joint {key} is also carried by {seen[key]}")
-            seen[key] = m.name
-            mod = design.module(j.module)
-            want_ring = {("lower", "base"): "pelvic", ("lower", "platform"): "mid",
-                         ("upper", "base"): "mid", ("upper", "platform"): "upper"}[(j.module, j.end)]
-            if m.ring != want_ring:
-                raise DesignError(f"{m.name}: the {j.module} {j.end} joint belongs on the "
-                                  f"{want_ring} ring, not {m.ring}")
-            anchor = (mod.p_base if j.end == "base" else mod.p_platform)[j.leg]
-            if np.linalg.norm(anchor - j.p_R) > 1e-6:
-                raise DesignError(f"{m.name}: joint p_R differs from the {j.module} module's anchor "
-                                  f"{j.leg} by {np.linalg.norm(anchor - j.p_R) * 1e3:.2f} mm; "
-                                  f"regenerate the mounts")
-
-
-def _check_fastener(ring: Ring, opts: PartOptions) -> None:
-    s = opts.screw
-    dk = s.csk_dk + 2 * opts.print_tolerance
-    depth = dk / 2 - opts.hole_diameter / 2
-    if depth + opts.min_wall > ring.thickness or opts.hole_diameter >= ring.thickness:
-        raise DesignError(f"ring_{ring.level}: {s.name} fastener is too large for the "
-                          f"{ring.thickness * 1e3:.1f} mm thick ring (its countersink needs "
-                          f"{(depth + opts.min_wall) * 1e3:.1f} mm); use a smaller fastener or a "
-                          f"thicker ring")
-    if dk + 2 * opts.min_wall > ring.band_width:
-        raise DesignError(f"ring_{ring.level}: {s.name} countersink ({dk * 1e3:.1f} mm) does not "
-                          f"fit the {ring.band_width * 1e3:.0f} mm band; use a smaller fastener")
-
-
 def _territory(design: BraceDesign, mount, curve: RingCurve) -> tuple[float, float]:
     """Arc-length range (m) around a mount reaching half-way to its neighbours on the ring."""
     P = curve.perimeter
@@ -158,6 +116,38 @@ def _territory(design: BraceDesign, mount, curve: RingCurve) -> tuple[float, flo
     left = max([d for d in ds if d < 0], default=-P / 2)
     right = min([d for d in ds if d > 0], default=P / 2)
     return left / 2, right / 2
+
+
+#: Web constructions and spot-face clearances ``build_mount_part`` tries, in order.
+MOUNT_VARIANTS = (("convex", 3e-3), ("convex", 12e-3), ("cut", 3e-3), ("cut", 12e-3))
+
+
+def build_mount_part(mount, ring: Ring, axes, opts: PartOptions, outer: RingCurve,
+                     territory: tuple[float, float]):
+    """One mount's geometry (``mount.MountGeometry``), the first of :data:`MOUNT_VARIANTS`
+    whose solid is STL-safe with at most 1 % of its surface thinner than ``min_wall`` (else
+    the variant with the least thin surface that built; the wall check then decides). An edge
+    below float precision is moved by rebuilding with the next ``jitter``. Raises the first
+    variant's :class:`DesignError` when none builds."""
+    best, best_frac, first_err = None, np.inf, None
+    for web, sch in MOUNT_VARIANTS:
+        try:
+            g, jit = build_mount(mount, ring, axes, opts, outer, territory, sch, web=web), 0
+            while jit < 5 and not (min_edge(g.solid) > 1e-7 and stl_round_trip_ok(g.solid)):
+                jit += 1
+                g = build_mount(mount, ring, axes, opts, outer, territory, sch, jitter=jit,
+                                web=web)
+        except DesignError as e:
+            first_err = first_err or e
+            continue
+        frac = thin_fraction(g.solid, opts.min_wall)
+        if frac < best_frac:
+            best, best_frac = g, frac
+        if frac <= 0.01:
+            break
+    if best is None:
+        raise first_err
+    return best
 
 
 def build_parts(design: BraceDesign, options: PartOptions | None = None,
@@ -172,14 +162,14 @@ def build_parts(design: BraceDesign, options: PartOptions | None = None,
     """
     opts = options or PartOptions()
     tick = progress or (lambda *a: None)
-    _check_mount_layout(design)
+    mount_rules.check_layout(design)
     for ring in design.rings:
-        _check_fastener(ring, opts)
+        mount_rules.check_fastener(ring, opts)
     axes = joint_axes(design, opts.axis)
     # The rules the anchor search also obeys: a design outside them is refused before anything
     # is built, naming the mount and the rule.
     rules = mount_rules.MountRules.for_design(design, opts)
-    margins = mount_rules.check_mounts(rules, design, {k: a.axis for k, a in axes.items()},
+    margins = mount_rules.check_mounts(rules, design, axes,
                                        raise_on_violation=opts.enforce_mount_rules)
     outer = {r.level: RingCurve(r, r.thickness) for r in design.rings}
     n_total = len(design.mounts) + 3
@@ -190,21 +180,7 @@ def build_parts(design: BraceDesign, options: PartOptions | None = None,
     for k, m in enumerate(design.mounts):
         ring = design.rings[m.ring]
         terr = _territory(design, m, outer[m.ring])
-        g, jit = build_mount(m, ring, axes, opts, outer[m.ring], terr), 0
-        while jit < 5 and not (min_edge(g.solid) > 1e-7 and stl_round_trip_ok(g.solid)):
-            jit += 1                  # an edge below float precision: move the pad's vertices
-            g = build_mount(m, ring, axes, opts, outer[m.ring], terr, jitter=jit)
-        # Bolts whose nut spot face sits close to a leg's free space leave thin walls; then
-        # try keeping the spot faces clear higher up and keep the better part.
-        frac = thin_fraction(g.solid, opts.min_wall)
-        if frac > 0.01:
-            try:
-                g2 = build_mount(m, ring, axes, opts, outer[m.ring], terr, spot_clear_height=0.012,
-                                 jitter=jit)
-                if thin_fraction(g2.solid, opts.min_wall) < frac:
-                    g = g2
-            except DesignError:
-                pass
+        g = build_mount_part(m, ring, axes, opts, outer[m.ring], terr)
         geoms.append((m, g))
         bolts_by_ring[m.ring] += list(g.bolts)
         s0 = float(outer[m.ring].s_of(m.theta))
@@ -252,3 +228,18 @@ def build_parts(design: BraceDesign, options: PartOptions | None = None,
         report["parts"][p.name] = chk
         tick("checks", k + 1, len(built))
     return PartSet(design, opts, tuple(parts), cuts, report)
+
+
+def build_check(design: BraceDesign, options: PartOptions | None = None) -> tuple[bool, str]:
+    """(ok, reason): whether ``design`` exports, by building and checking every part
+    (:func:`build_parts`; ~5-8 s for a 24-mount design on one core) after the fast
+    ``mount_rules.export_check`` (which answers first when a rule is broken). reason is
+    ``"ok"`` or the one-line error the export would print."""
+    fast = mount_rules.export_check(design, options)
+    if not fast.ok:
+        return False, fast.reason
+    try:
+        build_parts(design, options)
+    except BraceDesignError as e:
+        return False, str(e)
+    return True, "ok"

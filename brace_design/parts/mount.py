@@ -23,13 +23,11 @@ from ..model import Mount, Ring
 from .axes import JointAxis
 from .geometry import (RingCurve, band_solid, box, cylinder, frame, hull_points, intersection_volume,
                        placed)
-from .options import PartOptions
+from .options import ACCESS_LENGTH, PartOptions, access_radius
 
 _BIG = 0.3  # m, "far enough" for cutters
 #: The nut's seat is a flat spot face this deep (m) in the curved pad top.
 SPOT_DEPTH = 0.2e-3
-#: How far beyond each clevis ear the pin screw's access is kept free (m): a hex key's reach.
-ACCESS_LENGTH = 0.04
 
 
 @dataclass(frozen=True, eq=False)
@@ -68,11 +66,49 @@ class MountGeometry:
     clevis: Manifold
 
 
-def access_radius(opts: PartOptions) -> float:
-    """Radius (m) kept free along the pin beyond each ear for the pin screw's head, nut and
-    driver."""
-    screw = opts.screw
-    return max(screw.shcs_dk, screw.nut_s / np.cos(np.pi / 6)) / 2 + 0.5e-3
+def heel_halfwidth(swing_radius: float, base_thickness: float, beta: float,
+                   min_wall: float) -> float:
+    """Half-width (m, along f) of the heel plate behind a clevis floor: where the plane tangent
+    to the free cone (apex radius ``swing_radius``, half-angle ``beta``) crosses the plate's back
+    face, plus two walls."""
+    return ((swing_radius + (swing_radius + base_thickness) * np.sin(beta)) / np.cos(beta)
+            + 2 * min_wall)
+
+
+def _convex_web(pad_pts: np.ndarray, pad_c: np.ndarray, heels: list[np.ndarray], planes: list,
+                sw: float) -> Manifold:
+    """The web as a union of convex pieces, each the hull of the pad and one joint's heel cut by
+    one half-space per joint of the mount that keeps that joint's free space out:
+
+    * *behind* joint k: ``d_k . (x - c_k) <= -sw`` (behind its clevis floor: its swing
+      cylinder, pin access and free cone all lie in front);
+    * *beside* joint k, on the pad's side: ``n_t . (x - c_k) >= sw`` with
+      ``n_t = sigma f_k cos(beta_k) - d_k sin(beta_k)``, the plane tangent to the free cone
+      (apex radius sw, half-angle beta) that also clears the swing and the access (both within
+      sw of the pin axis, which is perpendicular to n_t).
+
+    A convex piece has no thin wall except at its acute edges, and the union of convex pieces is
+    at least as thick along any surface normal as the piece that surface belongs to; the earlier
+    "hull minus free space" left wedges wherever a cutter's face crossed the hull at a shallow
+    angle (0.8 mm walls beside a leg leaning towards its own pad). pad_pts (N, 3), heels
+    [(8, 3)], planes [(c, d, f, beta)] in the ring frame (m); pad_c (3,): the pad's nominal
+    centre (band surface at the mount's angle, mid-plane), which picks the side sigma as
+    ``mount_rules`` does."""
+    pieces = []
+    for hp in heels:
+        cur = [hull_points(np.concatenate([pad_pts, hp]))]
+        for c, d, f, beta in planes:
+            sig = 1.0 if f @ (pad_c - c) >= 0 else -1.0
+            nt = sig * f * np.cos(beta) - d * np.sin(beta)
+            nxt = []
+            for P in cur:
+                for q in (P.trim_by_plane(tuple(-d), float(sw - d @ c)),
+                          P.trim_by_plane(tuple(nt), float(sw + nt @ c))):
+                    if not q.is_empty() and q.volume() > 1e-10:
+                        nxt.append(q)
+            cur = nxt
+        pieces += cur
+    return Manifold.batch_boolean(pieces, OpType.Add) if pieces else Manifold()
 
 
 def _keepout(ring: Ring, opts: PartOptions, phase: float = 0.0) -> Manifold:
@@ -92,14 +128,17 @@ def _rel_s(curve: RingCurve, theta, theta0: float) -> np.ndarray:
 def build_mount(mount: Mount, ring: Ring, axes: dict[tuple[str, int, str], JointAxis],
                 opts: PartOptions, outer: RingCurve,
                 territory: tuple[float, float] = (-0.04, 0.04),
-                spot_clear_height: float = 3e-3, jitter: int = 0) -> MountGeometry:
+                spot_clear_height: float = 3e-3, jitter: int = 0,
+                web: str = "convex") -> MountGeometry:
     """Solid of one mounting part in its ring frame (m); see the module doc. ``territory``:
     arc-length range (m, on the band's outer surface, relative to the mount's angle) its bolts
     and pad may use, e.g. half-way to the neighbouring mounts. ``spot_clear_height``: how far
     above the pad (m) the nut's spot face must keep clear of the legs' free space. ``jitter``
     (0, 1, 2, ...) widens the web's opening in front of each clevis by 37 um steps: a cut that
     meets another face by chance within float precision leaves an edge an STL cannot hold, and
-    the caller then rebuilds with the next jitter."""
+    the caller then rebuilds with the next jitter. ``web``: ``"convex"`` (default; see
+    :func:`_convex_web`) or ``"cut"`` (the hull of pad and clevis floors minus the free space,
+    the earlier construction, kept as a fallback the caller may try)."""
     name = mount.name
     t, w = ring.thickness, ring.band_width
     tol, gap, ear_t = opts.print_tolerance, opts.ujoint_width, opts.ear_thickness
@@ -112,6 +151,8 @@ def build_mount(mount: Mount, ring: Ring, axes: dict[tuple[str, int, str], Joint
         raise DesignError(f"{name}: carries no joint; remove it from the design")
 
     seats, ears_l, blocks_l, frees, needs, cutters = [], [], [], [], [], []
+    planes = []   # per joint (convex web): centre c, axis d, f = d x e, free-cone half-angle
+    heels = []    # per joint (convex web): (8, 3) corners of the heel plate behind the floor
     clear = []   # free space the ring bolts' spot faces must keep clear of
     for j in mount.joints:
         key = (j.module, j.leg, j.end)
@@ -183,6 +224,14 @@ def build_mount(mount: Mount, ring: Ring, axes: dict[tuple[str, int, str], Joint
         ears_l.append(ears)
         blocks_l.append(block)
         frees.append(cone + front)
+        planes.append((c, d, f, beta))
+        # The heel: a plate behind the clevis floor (same depth) reaching past the free cone's
+        # tangent plane by two walls, so the web beside the cone meets the clevis over a
+        # >= 2 min_wall wide face instead of a corner (a corner meeting leaves knife-thin wedges).
+        W = heel_halfwidth(sw, base_t, beta, opts.min_wall)
+        heels.append(np.asarray(placed(box((-W, -sw - base_t + i10, -gap / 2 - ear_t + i10),
+                                           (W, -sw - 60e-6, gap / 2 + ear_t - i10)), F)
+                                .to_mesh64().vert_properties)[:, :3])
         clear.append(cone + slot + access)
         # What must physically stay free of other parts: the swing of the U-joint about the
         # pin, the leg's cone and the pin screw's access.
@@ -277,17 +326,21 @@ def build_mount(mount: Mount, ring: Ring, axes: dict[tuple[str, int, str], Joint
                         -w / 2 + inset, w / 2 - inset, n_pad,
                         float(th_pad[0]) + inset / arc_per_rad, float(th_pad1) - inset / arc_per_rad)
     pad_pts = np.asarray(pad_in.to_mesh64().vert_properties)[:, :3]
-    webs = []
-    for bpts in blocks_l:
-        cen = bpts.mean(axis=0)
-        dirs = cen - bpts
-        bpts = bpts + inset * dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
-        webs.append(hull_points(np.concatenate([pad_pts, bpts])))
-    web = Manifold.batch_boolean(webs, OpType.Add)
-    web = Manifold.batch_boolean([web] + frees, OpType.Subtract)
+    if web == "convex":
+        pad_c = ring.point(th0, t + tol + opts.pad_thickness / 2, 0.0)
+        web_solid = _convex_web(pad_pts, pad_c, heels, planes, sw)
+    else:
+        webs = []
+        for bpts in blocks_l:
+            cen = bpts.mean(axis=0)
+            dirs = cen - bpts
+            bpts = bpts + inset * dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
+            webs.append(hull_points(np.concatenate([pad_pts, bpts])))
+        web_solid = Manifold.batch_boolean(webs, OpType.Add)
+        web_solid = Manifold.batch_boolean([web_solid] + frees, OpType.Subtract)
     # The pad is structure: the free space only trims the web above it (thin wedges left
     # between a free cone and the pad then sit on the pad instead of floating as slivers).
-    solid = Manifold.batch_boolean([web, pad, clevis], OpType.Add)
+    solid = Manifold.batch_boolean([web_solid, pad, clevis], OpType.Add)
 
     cut = [keep] + list(cutters) + hole_cutters
     for b in bolts:

@@ -58,6 +58,17 @@ SCREW_LENGTHS = tuple(x * _MM for x in (6, 8, 10, 12, 14, 16, 18, 20, 22, 25, 30
 MATERIALS = {"PETG": 1270.0, "PLA": 1240.0, "ABS": 1040.0, "PA12": 1010.0}
 
 
+#: How far beyond each clevis ear the pin screw's access is kept free (m): a hex key's reach.
+ACCESS_LENGTH = 0.04
+
+
+def access_radius(opts: "PartOptions") -> float:
+    """Radius (m) kept free along the pin beyond each ear for the pin screw's head, nut and
+    driver."""
+    screw = opts.screw
+    return max(screw.shcs_dk, screw.nut_s / np.cos(np.pi / 6)) / 2 + 0.5e-3
+
+
 def screw_length(required: float) -> float:
     """Smallest stock length (m) >= ``required`` (m)."""
     for L in SCREW_LENGTHS:

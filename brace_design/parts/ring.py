@@ -50,10 +50,11 @@ def _free(s: float, busy: list[tuple[float, float, str]], hw: float, P: float) -
 
 
 def choose_cuts(ring: Ring, name: str, busy: list[tuple[float, float, str]], opts: PartOptions,
-                curve: RingCurve) -> list[Cut]:
+                curve: RingCurve, quick_fit: bool = False) -> list[Cut]:
     """Opening and split positions for a ring. ``busy``: arc-length ranges (absolute, on the outer
     curve) occupied by mounts, with their names. Raises :class:`DesignError` on a collision or when
-    no split fits the bed."""
+    no split fits the bed. ``quick_fit``: try only flat and axis-aligned bed orientations (may
+    split into more segments than needed; a refusal is then not final)."""
     P, hw = curve.perimeter, _cut_halfwidth(opts)
     zs = tab_bolts_z(ring, opts)
     cuts: list[Cut] = []
@@ -96,7 +97,8 @@ def choose_cuts(ring: Ring, name: str, busy: list[tuple[float, float, str]], opt
             trial = []
         else:
             trial = cuts + [Cut(float(curve.theta_of(s)), False, zs) for s in extra]
-        if all(fit_bed(pts, opts.bed) is not None for pts in segment_points(ring, trial, opts)):
+        if all(fit_bed(pts, opts.bed, quick=quick_fit) is not None
+               for pts in segment_points(ring, trial, opts)):
             return trial
     smallest = min(float(np.ptp(p[:, :2], axis=0).max()) for p in segment_points(
         ring, [Cut(float(curve.theta_of(s0 + k * P / opts.max_segments)), False, zs)

@@ -42,7 +42,7 @@ def check_mounts_unchecked(design) -> dict:
     axes = {k: a.axis for k, a in joint_axes(design).items()}
     out = {}
     for ring in design.rings:
-        _, th, st, dz, ax = design_mount_arrays(design, ring.level, axes)
+        _, th, st, dz, ax, _ = design_mount_arrays(design, ring.level, axes)
         out[ring.level] = mount_rule_margins(RULES, ring, th, st, dz, ax)
     return out
 
