@@ -18,9 +18,11 @@ Use::
 Margins are metres, >= 0 means the rule holds (see :data:`MARGIN_COLUMNS`). Pass the joint axes
 the design will carry (``ModuleGeometry.axis_base`` / ``axis_platform``, ring frames): the parts
 stage builds its clevises along those axes when a design has them, so both sides then evaluate the
-same numbers. Two rules (``joint_clash`` and the tilt part of ``standoff_min``) need the axes.
-The parts stage also measures, on the built solids, what no closed form here covers (a leg's free
-cone cutting through the web, the exact clevis clash, the print checks).
+same numbers. Three rules (``joint_clash``, ``web_room`` and the tilt part of ``standoff_min``)
+need the axes (and ``web_room`` each leg's free-cone half-angle). :func:`export_check` evaluates
+everything the parts stage checks before building, for a whole design, in ~0.1-0.4 s; what only
+the built solids show (wall thickness, STL precision, exact overlaps) is
+:data:`RESIDUAL_RISK`, measured by the property test (docs/parts.md).
 """
 
 from __future__ import annotations
@@ -36,7 +38,8 @@ from .errors import DesignError
 from .model import ActuatorSpec, BraceDesign, Ring
 from .parts.axes import joint_axes
 from .parts.geometry import RingCurve
-from .parts.options import ACCESS_LENGTH, PartOptions, access_radius
+from .parts.options import (ACCESS_LENGTH, PartOptions, access_radius, bolt_room,
+                            spot_face_radius)
 from .parts.ring import choose_cuts
 
 #: Margin columns of :func:`mount_rule_margins`, in order (all metres, >= 0 = the rule holds).
@@ -61,8 +64,14 @@ from .parts.ring import choose_cuts
 #:   every joint's free space -- behind the joint's clevis floor or beyond the plane tangent to
 #:   its free cone -- minus ``min_web_room`` (1 m without axes). Negative: the leg aims at its
 #:   own pad and the web cannot reach the pad beside it.
+#: * ``bolts``: with the joint axes, room for the mount's two ring bolts as ``parts.mount``
+#:   places them: the largest distance between two candidate bolt positions (1.5 mm grid along
+#:   the band within half-way to the neighbours, heights 0 and +-band/4) whose nut spot face
+#:   (``spot_r`` + 0.3 mm) clears every clevis and, up to 3 mm above the pad, every joint's
+#:   swing box, pin access and free cone, minus the spot faces' spacing ``2 spot_r + 1 mm``
+#:   (1 m without axes).
 MARGIN_COLUMNS = ("standoff_min", "standoff_max", "reach", "lever_arm", "joint_gap", "spacing",
-                  "wall", "joint_clash", "web_room")
+                  "wall", "joint_clash", "web_room", "bolts")
 
 #: What to change when a column is negative (for error messages).
 FIXES = {
@@ -76,6 +85,8 @@ FIXES = {
     "joint_clash": "move the mount's two joints further apart or use separate mounts",
     "web_room": "move the joint so its leg does not aim at its own pad (change its height or "
                 "standoff, or the mount's angle)",
+    "bolts": "move the mounts apart or the joint away from the band (its clevis or leg covers "
+             "the bolt positions)",
 }
 
 #: Not applicable (a mount with one joint, a ring with one mount): a margin far from binding.
@@ -124,6 +135,8 @@ class MountRules:
     clevis_half_width: half the clevis width along its pin (ears and slot).
     slot_width: the U-joint block's width between the ears.
     pad_top: the pad's top face above the band's outer surface (print tolerance + pad).
+    spot_radius: radius of a ring bolt's nut spot face (nut corners + 2 mm for a driver).
+    pad_edge: material from a spot face to the pad's edge.
     min_web_room: how far (m) some point of the pad must lie outside the legs' free space for
         the web to join clevis and pad (``web_room``); measured on random layouts, see
         docs/parts.md.
@@ -154,6 +167,8 @@ class MountRules:
     clevis_half_width: float
     slot_width: float
     pad_top: float = 4.1e-3
+    spot_radius: float = 5.18e-3
+    pad_edge: float = 3.0e-3
     min_web_room: float = 0.0
     free_cone_margin: float = float(np.deg2rad(8.0))
     default_half_angle: float = float(np.deg2rad(20.0))
@@ -188,9 +203,7 @@ class MountRules:
         # nut spot face's radius and the pad edge (its bolts then sit at the band's quarter
         # heights beside the clevis). Checked on the symmetric layout: mounts 36 mm apart build,
         # 32 mm apart leave 2.6 % of a mount's surface thinner than min_wall.
-        spot_r = screw.nut_s / np.cos(np.pi / 6) / 2 + 2.0e-3
-        bolt_room = (opts.ujoint_width / 2 + opts.ear_thickness + opts.min_wall + spot_r
-                     + opts.pad_edge)
+        room = bolt_room(opts)
         dk = screw.csk_dk + 2 * opts.print_tolerance
         csk_depth = dk / 2 - opts.hole_diameter / 2
         return cls(actuator="+".join(sorted({a.name for a in acts})), fastener=opts.fastener,
@@ -198,13 +211,14 @@ class MountRules:
                    standoff_clearance=standoff_clearance, max_radial_tilt=float(max_radial_tilt),
                    standoff_min=float(standoff_min), standoff_max=float(standoff_max),
                    dz_reach=float(lever), lever_arm_max=float(lever), joint_gap=float(joint_gap),
-                   bolt_room=float(bolt_room), min_mount_spacing=float(2 * bolt_room),
+                   bolt_room=float(room), min_mount_spacing=float(2 * room),
                    min_wall=opts.min_wall, countersink_depth=float(csk_depth),
                    countersink_diameter=float(dk), access_radius=float(access_r),
                    access_length=ACCESS_LENGTH, swing_radius=opts.swing_radius,
                    clevis_half_width=opts.ujoint_width / 2 + opts.ear_thickness,
                    slot_width=opts.ujoint_width,
                    pad_top=opts.print_tolerance + opts.pad_thickness,
+                   spot_radius=float(spot_face_radius(opts)), pad_edge=opts.pad_edge,
                    free_cone_margin=float(opts.free_cone_margin))
 
     @classmethod
@@ -327,10 +341,12 @@ def mount_rule_margins(rules: MountRules, ring: Ring, theta: np.ndarray, standof
         clash = _clash(rules, ring, theta, st, dz, u)
     if axis is None:
         room = np.full(theta.shape, NOT_APPLICABLE + rules.min_web_room)
+        bolts = np.full(theta.shape, NOT_APPLICABLE)
     else:
         beta = (np.full(dz.shape, rules.default_half_angle) if half_angle is None
                 else np.broadcast_to(np.asarray(half_angle, float), dz.shape))
         room = _web_room(rules, ring, theta, st, np.where(used, dz, 0.0), u, beta, used)
+        bolts = _bolt_margin(rules, ring, theta, st, np.where(used, dz, 0.0), u, beta, used)
     cols = [
         worst(st - need),
         worst(rules.standoff_max - st),
@@ -341,6 +357,7 @@ def mount_rule_margins(rules: MountRules, ring: Ring, theta: np.ndarray, standof
         np.full(theta.shape, wall),
         clash,
         room - rules.min_web_room,
+        bolts,
     ]
     return np.stack(cols, axis=-1)
 
@@ -402,18 +419,14 @@ def _web_room(rules: MountRules, ring: Ring, theta, st, dz, u, beta, used,
     sigma = the side of the pad's nominal centre)."""
     c = _points(ring, theta[..., None], ring.thickness + st, dz)                 # (..., n, k, 3)
     e, f = _clevis_frames(ring, theta, u)
-    # pad sample points: arc offsets within +-bolt_room (linearised in theta), band heights
-    cth, sth = np.cos(theta), np.sin(theta)
+    # pad sample points: arc offsets within +-bolt_room on the band's outer surface (as the
+    # parts measure the pad), band heights
     r_out = ring.thickness + rules.pad_top
-    nx, ny = ring.b * cth, ring.a * sth
-    nn = np.hypot(nx, ny)
-    # d(point)/d(theta) of the offset ellipse, numerically (its length is ds/dtheta)
-    h = 1e-5
-    dP = (_points(ring, theta + h, r_out, 0.0) - _points(ring, theta - h, r_out, 0.0)) / (2 * h)
-    dsdth = np.linalg.norm(dP, axis=-1)                                          # (..., n)
     ds = np.linspace(-rules.bolt_room, rules.bolt_room, n_s)
     zz = np.linspace(-ring.band_width / 2, ring.band_width / 2, n_z)
-    th_p = theta[..., None] + ds / dsdth[..., None]                              # (..., n, S)
+    th_tab, s_tab = _arc_table(float(ring.a), float(ring.b), float(ring.thickness))
+    s_m, P_len = arc_length(ring, theta)
+    th_p = np.interp(np.mod(s_m[..., None] + ds, P_len), s_tab, th_tab)          # (..., n, S)
     P = _points(ring, th_p[..., :, None], r_out, zz)                             # (..., n, S, Z, 3)
     P = P.reshape(P.shape[:-3] + (n_s * n_z, 3))                                 # (..., n, Q, 3)
     p_nom = _points(ring, theta, ring.thickness + rules.pad_top / 2, 0.0)       # (..., n, 3)
@@ -427,6 +440,91 @@ def _web_room(rules: MountRules, ring: Ring, theta, st, dz, u, beta, used,
     ok = np.maximum(-vu - sw, sig[..., None] * vf * cb - vu * sb - sw)           # (..., n, k, Q)
     ok = np.where(used[..., None], ok, np.inf)
     return ok.min(axis=-2).max(axis=-1)
+
+
+def _box_distance(q: np.ndarray, lo, hi) -> np.ndarray:
+    """Distance (m) from local points q (..., 3) to the box [lo, hi] (0 inside)."""
+    return np.linalg.norm(np.maximum(np.maximum(np.asarray(lo) - q, q - np.asarray(hi)), 0.0),
+                          axis=-1)
+
+
+def _bolt_margin(rules: MountRules, ring: Ring, theta, st, dz, u, beta, used,
+                 spot_clear_height: float = 3e-3, margin: float = 0.3e-3) -> np.ndarray:
+    """(..., n) the ``bolts`` column (see :data:`MARGIN_COLUMNS`): the bolt-position search of
+    ``parts.mount.build_mount`` with distances instead of booleans. A spot face (radius
+    ``spot_radius + margin``, along the band normal from 0.2 mm inside the pad's top) is free
+    when its axis keeps that radius from every clevis box (all the way out) and from every
+    joint's swing box, pin-access cylinders and free cone up to ``spot_clear_height`` above the
+    pad. Loops over the n mounts of the batch's last axis."""
+    theta = np.asarray(theta, float)
+    out = np.empty(theta.shape)
+    n_all = theta.shape[-1]
+    s_arc, P_len = arc_length(ring, theta)
+    th_tab, s_tab = _arc_table(float(ring.a), float(ring.b), float(ring.thickness))
+    w = ring.band_width
+    R = rules.spot_radius + margin
+    reach = rules.spot_radius + rules.pad_edge
+    z_opts = np.array([0.0] + ([-w / 4, w / 4] if w / 4 + rules.spot_radius
+                               <= w / 2 - rules.min_wall else []))
+    s_grid = np.arange(-0.039, 0.0391, 0.0015)
+    min_sep = 2 * rules.spot_radius + 1e-3
+    c_all = _points(ring, theta[..., None], ring.thickness + st, dz)              # (..., n, k, 3)
+    e_all, f_all = _clevis_frames(ring, theta, u)
+    r, L, h = rules.clevis_radius, rules.clevis_depth, rules.clevis_half_width
+    sw, gap = rules.swing_radius, rules.slot_width
+    h0 = rules.pad_top - 0.2e-3
+    t_free = np.linspace(h0, rules.pad_top + spot_clear_height, 9)               # heights
+    t_clev = np.arange(h0, h0 + 0.08, 0.5e-3)
+    for idx in np.ndindex(theta.shape[:-1]):
+        for i in range(n_all):
+            ii = idx + (i,)
+            ds = ((np.ravel(s_arc[idx]) - s_arc[ii] + P_len / 2) % P_len) - P_len / 2
+            others = np.delete(ds, i)
+            left = max([d for d in others if d < 0], default=-P_len / 2) / 2
+            right = min([d for d in others if d > 0], default=P_len / 2) / 2
+            lo_s, hi_s = max(left, -0.04) + reach, min(right, 0.04) - reach
+            sc = s_grid[(s_grid >= lo_s) & (s_grid <= hi_s)]
+            if len(sc) == 0:
+                out[ii] = -min_sep
+                continue
+            th_c = np.interp(np.mod(s_arc[ii] + sc, P_len), s_tab, th_tab)
+            S, Z = np.meshgrid(th_c, z_opts, indexing="ij")
+            S, Z = S.ravel(), Z.ravel()
+            cs, sn = np.cos(S), np.sin(S)
+            nrm = np.stack([ring.b * cs, ring.a * sn, np.zeros_like(cs)], -1)
+            nrm /= np.linalg.norm(nrm, axis=-1, keepdims=True)
+            base = _points(ring, S, ring.thickness, Z)                               # (C, 3)
+            free = np.ones(len(S), bool)
+            for j in range(dz.shape[-1]):
+                if not used[ii + (j,)]:
+                    continue
+                c, d, e, f = c_all[ii + (j,)], u[ii + (j,)], e_all[ii + (j,)], f_all[ii + (j,)]
+                b = beta[ii + (j,)]
+                def local(x):
+                    v = x - c
+                    return np.stack([v @ f, v @ d, v @ e], -1)
+                # the clevis (ears and floor box), all the way out along the spot face's axis
+                q = local(base[:, None, :] + t_clev[None, :, None] * nrm[:, None, :])
+                free &= _box_distance(q, (-r, -L, -h), (r, r, h)).min(-1) >= R
+                q = local(base[:, None, :] + t_free[None, :, None] * nrm[:, None, :])  # (C, T, 3)
+                near = _box_distance(q, (-2 * sw, -sw, -gap / 2), (2 * sw, 2 * sw, gap / 2))
+                along = np.abs(q[..., 2])
+                acc = np.hypot(q[..., 0], q[..., 1])
+                acc_d = np.hypot(np.maximum(acc - rules.access_radius, 0.0),
+                                 np.maximum(np.maximum(h - along, along - h - rules.access_length),
+                                            0.0))
+                a = q[..., 1]
+                rho = np.hypot(q[..., 0], q[..., 2])
+                cone = np.where(a >= 0, (rho - (sw + a * np.tan(b))) * np.cos(b),
+                                np.hypot(np.maximum(rho - sw, 0.0), -a))
+                free &= np.minimum(np.minimum(near, acc_d), cone).min(-1) >= R
+            sz = np.stack([np.repeat(sc, len(z_opts)), Z], -1)[free]
+            if len(sz) < 2:
+                out[ii] = -min_sep
+                continue
+            D = np.linalg.norm(sz[:, None] - sz[None], axis=-1)
+            out[ii] = float(D.max()) - min_sep
+    return out
 
 
 def _points(ring: Ring, theta, radial, dz) -> np.ndarray:
@@ -566,6 +664,8 @@ def describe(rules: MountRules, column: str, ring: Ring | None = None) -> str:
         "joint_clash": "one joint's clevis must clear the other's U-joint swing and pin access",
         "web_room": f"the leg's free space must leave a pad point >= {mm(rules.min_web_room)} "
                     "outside it for the web",
+        "bolts": "two ring bolts' nut spot faces must clear the clevis and the legs' free space "
+                 "beside it",
         "wall": f"the {rules.fastener} countersink needs {mm(rules.countersink_depth)} depth and "
                 f"{mm(rules.countersink_diameter)} width plus {mm(rules.min_wall)} walls",
     }[column]

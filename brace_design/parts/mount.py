@@ -6,9 +6,11 @@ anchor) and unit axis ``d`` (leg's mean direction, see :mod:`.axes`) the clevis 
 the band's tangent plane and both pin ends are reachable), ``f = d x e``. The clevis has two ears
 ``ujoint_width`` apart across ``e`` holding a pin through ``c`` and a floor ``swing_radius`` below
 ``c`` along ``-d``; the U-joint's centre is the middle of the pin between the ears, i.e. ``c``.
-The web joining the clevis floors to the pad is the convex hull of pad and floors, minus the ring
-(so the pad follows the band's outer surface, ``print_tolerance`` away), minus the space the
-U-joint and the leg sweep (slot, free cone around ``d``, pin-screw access).
+The web joining the clevis floors to the pad is a union of convex pieces that keep out the space
+the U-joints and legs sweep (swing, free cone around ``d``, pin-screw access), see
+:func:`_convex_web`; the ring (plus ``print_tolerance``) is subtracted last, so the pad follows the
+band's outer surface. ``web="cut"`` builds the earlier web (hull of pad and floors minus slot,
+front box and cone), a fallback ``parts.build.build_mount_part`` may try.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from ..model import Mount, Ring
 from .axes import JointAxis
 from .geometry import (RingCurve, band_solid, box, cylinder, frame, hull_points, intersection_volume,
                        placed)
-from .options import ACCESS_LENGTH, PartOptions, access_radius
+from .options import ACCESS_LENGTH, PartOptions, access_radius, bolt_room, spot_face_radius
 
 _BIG = 0.3  # m, "far enough" for cutters
 #: The nut's seat is a flat spot face this deep (m) in the curved pad top.
@@ -251,7 +253,7 @@ def build_mount(mount: Mount, ring: Ring, axes: dict[tuple[str, int, str], Joint
     # face (flat seat for the nut and room for a nut driver, open outwards) keeps a min_wall
     # wall from the clevis and, up to ``spot_clear_height`` above the pad, from the legs' free space; the
     # narrowest pad wins.
-    spot_r = screw.nut_s / np.cos(np.pi / 6) / 2 + 2.0e-3
+    spot_r = spot_face_radius(opts)
     th0 = float(mount.theta)
     s_m = float(outer.s_of(th0))
     near = band_solid(ring, t, t + tol + opts.pad_thickness + spot_clear_height, -w, w, 180)
@@ -307,7 +309,29 @@ def build_mount(mount: Mount, ring: Ring, axes: dict[tuple[str, int, str], Joint
     vall = np.asarray(clevis.to_mesh64().vert_properties)[:, :3]
     s_all = _rel_s(outer, outer.nearest_theta(vall), th0)
     edge = spot_r + opts.pad_edge
-    s_pad = (s1 - edge, s2 + edge)
+    # At least bolt_room either side of the mount (within half-way to the neighbours, less
+    # 0.5 mm): the web beside a leg's free cone reaches the pad where mount_rules' web_room
+    # looks for it, not only between the bolts.
+    # ... but never into a leg's free space (the pad is not trimmed by it): each end is moved
+    # back in quarter steps until the added length clears every joint's cone, slot and access.
+    room = bolt_room(opts)
+    s_pad = [s1 - edge, s2 + edge]
+    free_all = Manifold.batch_boolean(clear, OpType.Add)
+    for side, want in ((0, max(-room, territory[0] + 0.5e-3)), (1, min(room, territory[1] - 0.5e-3))):
+        have = s_pad[side]
+        for frac in (1.0, 0.75, 0.5, 0.25):
+            new = have + frac * (want - have)
+            if (new - have) * (1 if side else -1) <= 0:
+                break
+            a, b = sorted((have, new))
+            ta, tb = outer.theta_of(s_m + np.array([a, b]))
+            tb = tb if tb > ta else tb + 2 * np.pi
+            extra = band_solid(ring, t + tol, t + tol + opts.pad_thickness, -w / 2, w / 2, 8,
+                               float(ta), float(tb))
+            if intersection_volume(extra, free_all) <= 1e-10:
+                s_pad[side] = new
+                break
+    s_pad = (s_pad[0], s_pad[1])
     th_pad = outer.theta_of(outer.s_of(th0) + np.array(s_pad))
     th_pad1 = th_pad[1] if th_pad[1] > th_pad[0] else th_pad[1] + 2 * np.pi
     arc_per_rad = float(np.linalg.norm(outer.ring.point(th0 + 1e-4, t)[:2]

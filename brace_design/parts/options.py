@@ -69,6 +69,21 @@ def access_radius(opts: "PartOptions") -> float:
     return max(screw.shcs_dk, screw.nut_s / np.cos(np.pi / 6)) / 2 + 0.5e-3
 
 
+def spot_face_radius(opts: "PartOptions") -> float:
+    """Radius (m) of a ring bolt's nut spot face on the pad: the nut's corners + 2 mm for a
+    nut driver."""
+    return opts.screw.nut_s / np.cos(np.pi / 6) / 2 + 2.0e-3
+
+
+def bolt_room(opts: "PartOptions") -> float:
+    """Arc length (m) a mount's pad spans either side of its centre: the clevis half-width along
+    its pin, a wall, a nut spot face's radius and the pad's edge (its bolts then sit beside the
+    clevis). The mount rules' spacing is twice this; the pad is built at least this long (within
+    half-way to the neighbouring mounts), which ``web_room`` assumes."""
+    return (opts.ujoint_width / 2 + opts.ear_thickness + opts.min_wall + spot_face_radius(opts)
+            + opts.pad_edge)
+
+
 def screw_length(required: float) -> float:
     """Smallest stock length (m) >= ``required`` (m)."""
     for L in SCREW_LENGTHS:
