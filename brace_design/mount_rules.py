@@ -69,7 +69,7 @@ from .parts.ring import choose_cuts
 #:   the band within half-way to the neighbours, heights 0 and +-band/4) whose nut spot face
 #:   (``spot_r`` + 0.3 mm) clears every clevis and, up to 3 mm above the pad, every joint's
 #:   swing box, pin access and free cone, minus the spot faces' spacing ``2 spot_r + 1 mm``
-#:   (1 m without axes).
+#:   (1 m without axes or without ``bolt_search``).
 MARGIN_COLUMNS = ("standoff_min", "standoff_max", "reach", "lever_arm", "joint_gap", "spacing",
                   "wall", "joint_clash", "web_room", "bolts")
 
@@ -277,7 +277,8 @@ def arc_length(ring: Ring, theta: np.ndarray) -> tuple[np.ndarray, float]:
 
 def mount_rule_margins(rules: MountRules, ring: Ring, theta: np.ndarray, standoff: np.ndarray,
                        dz: np.ndarray, axis: np.ndarray | None = None,
-                       half_angle: np.ndarray | None = None) -> np.ndarray:
+                       half_angle: np.ndarray | None = None, bolt_search: bool = False
+                       ) -> np.ndarray:
     """Margins (m, >= 0 = ok) of the mounts on one ring against ``rules``.
 
     theta (..., n): mount angles (rad, ring frame); standoff (..., n) or per joint (..., n, k):
@@ -287,7 +288,9 @@ def mount_rule_margins(rules: MountRules, ring: Ring, theta: np.ndarray, standof
     ``standoff_min`` uses each joint's real radial tilt, without them the rules'
     ``max_radial_tilt`` worst case; half_angle (..., n, k), optional with ``axis``: each leg's
     free-cone half-angle (rad; largest bend + ``free_cone_margin``, as ``parts.mount`` sizes
-    it), default ``rules.default_half_angle``. Leading dimensions are batch dimensions (e.g. a population);
+    it), default ``rules.default_half_angle``; bolt_search: evaluate the ``bolts`` column (a
+    Python loop over mounts, ~5 ms each; :func:`check_mounts` does, a search's inner loop
+    need not: otherwise 1 m). Leading dimensions are batch dimensions (e.g. a population);
     ``spacing`` is taken among the n mounts of a batch entry, so pass every mount of the ring.
     Returns (..., n, len(MARGIN_COLUMNS)), columns :data:`MARGIN_COLUMNS`. Vectorised: no Python
     loop over mounts.
@@ -346,7 +349,8 @@ def mount_rule_margins(rules: MountRules, ring: Ring, theta: np.ndarray, standof
         beta = (np.full(dz.shape, rules.default_half_angle) if half_angle is None
                 else np.broadcast_to(np.asarray(half_angle, float), dz.shape))
         room = _web_room(rules, ring, theta, st, np.where(used, dz, 0.0), u, beta, used)
-        bolts = _bolt_margin(rules, ring, theta, st, np.where(used, dz, 0.0), u, beta, used)
+        bolts = (_bolt_margin(rules, ring, theta, st, np.where(used, dz, 0.0), u, beta, used)
+                 if bolt_search else np.full(theta.shape, NOT_APPLICABLE))
     cols = [
         worst(st - need),
         worst(rules.standoff_max - st),
@@ -588,7 +592,7 @@ def check_mounts(rules: MountRules, design: BraceDesign, axes: dict | None = Non
                                                                  rules.free_cone_margin)
         if not mounts:
             continue
-        M = mount_rule_margins(rules, ring, theta, stand, dz, ax, beta)
+        M = mount_rule_margins(rules, ring, theta, stand, dz, ax, beta, bolt_search=True)
         if raise_on_violation and (M < 0).any():
             # the worst violation: the rule broken by the most, on the mount that breaks it most
             c = int(np.argmin(M.min(axis=0)))
