@@ -18,13 +18,16 @@ Use::
 Margins are metres, >= 0 means the rule holds (see :data:`MARGIN_COLUMNS`). Pass the joint axes
 the design will carry (``ModuleGeometry.axis_base`` / ``axis_platform``, ring frames): the parts
 stage builds its clevises along those axes when a design has them, so both sides then evaluate the
-same numbers. Two rules (``joint_clash`` and the tilt part of ``standoff_min``) need the axes.
-The parts stage also measures, on the built solids, what no closed form here covers (a leg's free
-cone cutting through the web, the exact clevis clash, the print checks).
+same numbers. Three rules (``joint_clash``, ``web_room`` and the tilt part of ``standoff_min``)
+need the axes (and ``web_room`` each leg's free-cone half-angle). :func:`export_check` evaluates
+everything the parts stage checks before building, for a whole design, in ~0.1-0.4 s; what only
+the built solids show (wall thickness, STL precision, exact overlaps) is
+:data:`RESIDUAL_RISK`, measured by the property test (docs/parts.md).
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
@@ -33,8 +36,11 @@ import numpy as np
 
 from .errors import DesignError
 from .model import ActuatorSpec, BraceDesign, Ring
-from .parts.mount import ACCESS_LENGTH, access_radius
-from .parts.options import PartOptions
+from .parts.axes import joint_axes
+from .parts.geometry import RingCurve
+from .parts.options import (ACCESS_LENGTH, PartOptions, access_radius, bolt_room,
+                            spot_face_radius)
+from .parts.ring import choose_cuts
 
 #: Margin columns of :func:`mount_rule_margins`, in order (all metres, >= 0 = the rule holds).
 #:
@@ -51,8 +57,21 @@ from .parts.options import PartOptions
 #: * ``wall``: the band's own room for a countersunk ring bolt: the smaller of
 #:   ``thickness - (countersink depth + min_wall)`` and ``band_width - (countersink diameter +
 #:   2 min_wall)`` (a property of the ring and fastener, the same for every mount on it);
+#: * ``joint_clash``: with the joint axes, the clearance between one joint's clevis box and the
+#:   other joints' U-joint swing and pin-access capsules (1 m without axes or with one joint);
+#: * ``web_room``: with the joint axes, how far the best point of the mount's nominal pad (its
+#:   top face, ``bolt_room`` either side of the mount angle, the band's height) lies outside
+#:   every joint's free space -- behind the joint's clevis floor or beyond the plane tangent to
+#:   its free cone -- minus ``min_web_room`` (1 m without axes). Negative: the leg aims at its
+#:   own pad and the web cannot reach the pad beside it.
+#: * ``bolts``: with the joint axes, room for the mount's two ring bolts as ``parts.mount``
+#:   places them: the largest distance between two candidate bolt positions (1.5 mm grid along
+#:   the band within half-way to the neighbours, heights 0 and +-band/4) whose nut spot face
+#:   (``spot_r`` + 0.3 mm) clears every clevis and, up to 3 mm above the pad, every joint's
+#:   swing box, pin access and free cone, minus the spot faces' spacing ``2 spot_r + 1 mm``
+#:   (1 m without axes or without ``bolt_search``).
 MARGIN_COLUMNS = ("standoff_min", "standoff_max", "reach", "lever_arm", "joint_gap", "spacing",
-                  "wall", "joint_clash")
+                  "wall", "joint_clash", "web_room", "bolts")
 
 #: What to change when a column is negative (for error messages).
 FIXES = {
@@ -64,6 +83,10 @@ FIXES = {
     "spacing": "move the mounts apart along the ring",
     "wall": "use a smaller fastener or a thicker/wider ring",
     "joint_clash": "move the mount's two joints further apart or use separate mounts",
+    "web_room": "move the joint so its leg does not aim at its own pad (change its height or "
+                "standoff, or the mount's angle)",
+    "bolts": "move the mounts apart or the joint away from the band (its clevis or leg covers "
+             "the bolt positions)",
 }
 
 #: Not applicable (a mount with one joint, a ring with one mount): a margin far from binding.
@@ -111,6 +134,14 @@ class MountRules:
     swing_radius: radius the U-joint sweeps about its pin.
     clevis_half_width: half the clevis width along its pin (ears and slot).
     slot_width: the U-joint block's width between the ears.
+    pad_top: the pad's top face above the band's outer surface (print tolerance + pad).
+    spot_radius: radius of a ring bolt's nut spot face (nut corners + 2 mm for a driver).
+    pad_edge: material from a spot face to the pad's edge.
+    min_web_room: how far (m) some point of the pad must lie outside the legs' free space for
+        the web to join clevis and pad (``web_room``); measured on random layouts, see
+        docs/parts.md.
+    free_cone_margin: half-angle added to a leg's largest bend to size its free cone (rad).
+    default_half_angle: free-cone half-angle assumed when only the axes are given (rad).
     """
 
     actuator: str
@@ -135,6 +166,12 @@ class MountRules:
     swing_radius: float
     clevis_half_width: float
     slot_width: float
+    pad_top: float = 4.1e-3
+    spot_radius: float = 5.18e-3
+    pad_edge: float = 3.0e-3
+    min_web_room: float = 0.0
+    free_cone_margin: float = float(np.deg2rad(8.0))
+    default_half_angle: float = float(np.deg2rad(20.0))
 
     columns = MARGIN_COLUMNS
 
@@ -166,9 +203,7 @@ class MountRules:
         # nut spot face's radius and the pad edge (its bolts then sit at the band's quarter
         # heights beside the clevis). Checked on the symmetric layout: mounts 36 mm apart build,
         # 32 mm apart leave 2.6 % of a mount's surface thinner than min_wall.
-        spot_r = screw.nut_s / np.cos(np.pi / 6) / 2 + 2.0e-3
-        bolt_room = (opts.ujoint_width / 2 + opts.ear_thickness + opts.min_wall + spot_r
-                     + opts.pad_edge)
+        room = bolt_room(opts)
         dk = screw.csk_dk + 2 * opts.print_tolerance
         csk_depth = dk / 2 - opts.hole_diameter / 2
         return cls(actuator="+".join(sorted({a.name for a in acts})), fastener=opts.fastener,
@@ -176,12 +211,15 @@ class MountRules:
                    standoff_clearance=standoff_clearance, max_radial_tilt=float(max_radial_tilt),
                    standoff_min=float(standoff_min), standoff_max=float(standoff_max),
                    dz_reach=float(lever), lever_arm_max=float(lever), joint_gap=float(joint_gap),
-                   bolt_room=float(bolt_room), min_mount_spacing=float(2 * bolt_room),
+                   bolt_room=float(room), min_mount_spacing=float(2 * room),
                    min_wall=opts.min_wall, countersink_depth=float(csk_depth),
                    countersink_diameter=float(dk), access_radius=float(access_r),
                    access_length=ACCESS_LENGTH, swing_radius=opts.swing_radius,
                    clevis_half_width=opts.ujoint_width / 2 + opts.ear_thickness,
-                   slot_width=opts.ujoint_width)
+                   slot_width=opts.ujoint_width,
+                   pad_top=opts.print_tolerance + opts.pad_thickness,
+                   spot_radius=float(spot_face_radius(opts)), pad_edge=opts.pad_edge,
+                   free_cone_margin=float(opts.free_cone_margin))
 
     @classmethod
     def for_design(cls, design: BraceDesign, options: PartOptions | None = None) -> "MountRules":
@@ -238,7 +276,9 @@ def arc_length(ring: Ring, theta: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 def mount_rule_margins(rules: MountRules, ring: Ring, theta: np.ndarray, standoff: np.ndarray,
-                       dz: np.ndarray, axis: np.ndarray | None = None) -> np.ndarray:
+                       dz: np.ndarray, axis: np.ndarray | None = None,
+                       half_angle: np.ndarray | None = None, bolt_search: bool = False
+                       ) -> np.ndarray:
     """Margins (m, >= 0 = ok) of the mounts on one ring against ``rules``.
 
     theta (..., n): mount angles (rad, ring frame); standoff (..., n) or per joint (..., n, k):
@@ -246,7 +286,11 @@ def mount_rule_margins(rules: MountRules, ring: Ring, theta: np.ndarray, standof
     ring's mid-plane (m), NaN for unused slots (a one-joint mount next to two-joint ones);
     axis (..., n, k, 3), optional: unit joint axes (along the leg, ring frame) -- with them
     ``standoff_min`` uses each joint's real radial tilt, without them the rules'
-    ``max_radial_tilt`` worst case. Leading dimensions are batch dimensions (e.g. a population);
+    ``max_radial_tilt`` worst case; half_angle (..., n, k), optional with ``axis``: each leg's
+    free-cone half-angle (rad; largest bend + ``free_cone_margin``, as ``parts.mount`` sizes
+    it), default ``rules.default_half_angle``; bolt_search: evaluate the ``bolts`` column (a
+    Python loop over mounts, ~5 ms each; :func:`check_mounts` does, a search's inner loop
+    need not: otherwise 1 m). Leading dimensions are batch dimensions (e.g. a population);
     ``spacing`` is taken among the n mounts of a batch entry, so pass every mount of the ring.
     Returns (..., n, len(MARGIN_COLUMNS)), columns :data:`MARGIN_COLUMNS`. Vectorised: no Python
     loop over mounts.
@@ -298,6 +342,15 @@ def mount_rule_margins(rules: MountRules, ring: Ring, theta: np.ndarray, standof
         clash = np.full(theta.shape, NOT_APPLICABLE)
     else:
         clash = _clash(rules, ring, theta, st, dz, u)
+    if axis is None:
+        room = np.full(theta.shape, NOT_APPLICABLE + rules.min_web_room)
+        bolts = np.full(theta.shape, NOT_APPLICABLE)
+    else:
+        beta = (np.full(dz.shape, rules.default_half_angle) if half_angle is None
+                else np.broadcast_to(np.asarray(half_angle, float), dz.shape))
+        room = _web_room(rules, ring, theta, st, np.where(used, dz, 0.0), u, beta, used)
+        bolts = (_bolt_margin(rules, ring, theta, st, np.where(used, dz, 0.0), u, beta, used)
+                 if bolt_search else np.full(theta.shape, NOT_APPLICABLE))
     cols = [
         worst(st - need),
         worst(rules.standoff_max - st),
@@ -307,6 +360,8 @@ def mount_rule_margins(rules: MountRules, ring: Ring, theta: np.ndarray, standof
         near - rules.min_mount_spacing,
         np.full(theta.shape, wall),
         clash,
+        room - rules.min_web_room,
+        bolts,
     ]
     return np.stack(cols, axis=-1)
 
@@ -358,6 +413,124 @@ def _clash(rules: MountRules, ring: Ring, theta, st, dz, u, n_s: int = 12) -> np
     return out
 
 
+def _web_room(rules: MountRules, ring: Ring, theta, st, dz, u, beta, used,
+              n_s: int = 9, n_z: int = 5) -> np.ndarray:
+    """(..., n) how far (m) the best of n_s x n_z points on the nominal pad's top face lies
+    outside the free space of every used joint of its mount, the two half-spaces
+    ``parts.mount._convex_web`` builds the web in: behind the clevis floor,
+    ``-u . v - swing_radius``, or beside the free cone on the pad's side,
+    ``sigma f . v cos(beta) - u . v sin(beta) - swing_radius`` (v = point - joint centre,
+    sigma = the side of the pad's nominal centre)."""
+    c = _points(ring, theta[..., None], ring.thickness + st, dz)                 # (..., n, k, 3)
+    e, f = _clevis_frames(ring, theta, u)
+    # pad sample points: arc offsets within +-bolt_room on the band's outer surface (as the
+    # parts measure the pad), band heights
+    r_out = ring.thickness + rules.pad_top
+    ds = np.linspace(-rules.bolt_room, rules.bolt_room, n_s)
+    zz = np.linspace(-ring.band_width / 2, ring.band_width / 2, n_z)
+    th_tab, s_tab = _arc_table(float(ring.a), float(ring.b), float(ring.thickness))
+    s_m, P_len = arc_length(ring, theta)
+    th_p = np.interp(np.mod(s_m[..., None] + ds, P_len), s_tab, th_tab)          # (..., n, S)
+    P = _points(ring, th_p[..., :, None], r_out, zz)                             # (..., n, S, Z, 3)
+    P = P.reshape(P.shape[:-3] + (n_s * n_z, 3))                                 # (..., n, Q, 3)
+    p_nom = _points(ring, theta, ring.thickness + rules.pad_top / 2, 0.0)       # (..., n, 3)
+    v = P[..., None, :, :] - c[..., :, None, :]                                  # (..., n, k, Q, 3)
+    vu = np.einsum("...kqi,...ki->...kq", v, u)
+    vf = np.einsum("...kqi,...ki->...kq", v, f)
+    sig = np.sign(np.einsum("...ki,...ki->...k", p_nom[..., None, :] - c, f))
+    sig = np.where(sig == 0, 1.0, sig)
+    cb, sb = np.cos(beta)[..., None], np.sin(beta)[..., None]
+    sw = rules.swing_radius
+    ok = np.maximum(-vu - sw, sig[..., None] * vf * cb - vu * sb - sw)           # (..., n, k, Q)
+    ok = np.where(used[..., None], ok, np.inf)
+    return ok.min(axis=-2).max(axis=-1)
+
+
+def _box_distance(q: np.ndarray, lo, hi) -> np.ndarray:
+    """Distance (m) from local points q (..., 3) to the box [lo, hi] (0 inside)."""
+    return np.linalg.norm(np.maximum(np.maximum(np.asarray(lo) - q, q - np.asarray(hi)), 0.0),
+                          axis=-1)
+
+
+def _bolt_margin(rules: MountRules, ring: Ring, theta, st, dz, u, beta, used,
+                 spot_clear_height: float = 3e-3, margin: float = 0.3e-3) -> np.ndarray:
+    """(..., n) the ``bolts`` column (see :data:`MARGIN_COLUMNS`): the bolt-position search of
+    ``parts.mount.build_mount`` with distances instead of booleans. A spot face (radius
+    ``spot_radius + margin``, along the band normal from 0.2 mm inside the pad's top) is free
+    when its axis keeps that radius from every clevis box (all the way out) and from every
+    joint's swing box, pin-access cylinders and free cone up to ``spot_clear_height`` above the
+    pad. Loops over the n mounts of the batch's last axis."""
+    theta = np.asarray(theta, float)
+    out = np.empty(theta.shape)
+    n_all = theta.shape[-1]
+    s_arc, P_len = arc_length(ring, theta)
+    th_tab, s_tab = _arc_table(float(ring.a), float(ring.b), float(ring.thickness))
+    w = ring.band_width
+    R = rules.spot_radius + margin
+    reach = rules.spot_radius + rules.pad_edge
+    z_opts = np.array([0.0] + ([-w / 4, w / 4] if w / 4 + rules.spot_radius
+                               <= w / 2 - rules.min_wall else []))
+    s_grid = np.arange(-0.039, 0.0391, 0.0015)
+    min_sep = 2 * rules.spot_radius + 1e-3
+    c_all = _points(ring, theta[..., None], ring.thickness + st, dz)              # (..., n, k, 3)
+    e_all, f_all = _clevis_frames(ring, theta, u)
+    r, L, h = rules.clevis_radius, rules.clevis_depth, rules.clevis_half_width
+    sw, gap = rules.swing_radius, rules.slot_width
+    h0 = rules.pad_top - 0.2e-3
+    t_free = np.linspace(h0, rules.pad_top + spot_clear_height, 9)               # heights
+    t_clev = np.arange(h0, h0 + 0.08, 0.5e-3)
+    for idx in np.ndindex(theta.shape[:-1]):
+        for i in range(n_all):
+            ii = idx + (i,)
+            ds = ((np.ravel(s_arc[idx]) - s_arc[ii] + P_len / 2) % P_len) - P_len / 2
+            others = np.delete(ds, i)
+            left = max([d for d in others if d < 0], default=-P_len / 2) / 2
+            right = min([d for d in others if d > 0], default=P_len / 2) / 2
+            lo_s, hi_s = max(left, -0.04) + reach, min(right, 0.04) - reach
+            sc = s_grid[(s_grid >= lo_s) & (s_grid <= hi_s)]
+            if len(sc) == 0:
+                out[ii] = -min_sep
+                continue
+            th_c = np.interp(np.mod(s_arc[ii] + sc, P_len), s_tab, th_tab)
+            S, Z = np.meshgrid(th_c, z_opts, indexing="ij")
+            S, Z = S.ravel(), Z.ravel()
+            cs, sn = np.cos(S), np.sin(S)
+            nrm = np.stack([ring.b * cs, ring.a * sn, np.zeros_like(cs)], -1)
+            nrm /= np.linalg.norm(nrm, axis=-1, keepdims=True)
+            base = _points(ring, S, ring.thickness, Z)                               # (C, 3)
+            free = np.ones(len(S), bool)
+            for j in range(dz.shape[-1]):
+                if not used[ii + (j,)]:
+                    continue
+                c, d, e, f = c_all[ii + (j,)], u[ii + (j,)], e_all[ii + (j,)], f_all[ii + (j,)]
+                b = beta[ii + (j,)]
+                def local(x):
+                    v = x - c
+                    return np.stack([v @ f, v @ d, v @ e], -1)
+                # the clevis (ears and floor box), all the way out along the spot face's axis
+                q = local(base[:, None, :] + t_clev[None, :, None] * nrm[:, None, :])
+                free &= _box_distance(q, (-r, -L, -h), (r, r, h)).min(-1) >= R
+                q = local(base[:, None, :] + t_free[None, :, None] * nrm[:, None, :])  # (C, T, 3)
+                near = _box_distance(q, (-2 * sw, -sw, -gap / 2), (2 * sw, 2 * sw, gap / 2))
+                along = np.abs(q[..., 2])
+                acc = np.hypot(q[..., 0], q[..., 1])
+                acc_d = np.hypot(np.maximum(acc - rules.access_radius, 0.0),
+                                 np.maximum(np.maximum(h - along, along - h - rules.access_length),
+                                            0.0))
+                a = q[..., 1]
+                rho = np.hypot(q[..., 0], q[..., 2])
+                cone = np.where(a >= 0, (rho - (sw + a * np.tan(b))) * np.cos(b),
+                                np.hypot(np.maximum(rho - sw, 0.0), -a))
+                free &= np.minimum(np.minimum(near, acc_d), cone).min(-1) >= R
+            sz = np.stack([np.repeat(sc, len(z_opts)), Z], -1)[free]
+            if len(sz) < 2:
+                out[ii] = -min_sep
+                continue
+            D = np.linalg.norm(sz[:, None] - sz[None], axis=-1)
+            out[ii] = float(D.max()) - min_sep
+    return out
+
+
 def _points(ring: Ring, theta, radial, dz) -> np.ndarray:
     """Batched ``Ring.point`` (ring frame, m): (...) -> (..., 3)."""
     theta, radial, dz = np.broadcast_arrays(theta, radial, dz)
@@ -367,11 +540,14 @@ def _points(ring: Ring, theta, radial, dz) -> np.ndarray:
     return np.stack([ring.a * c + radial * nx / nn, ring.b * s + radial * ny / nn, dz], axis=-1)
 
 
-def design_mount_arrays(design: BraceDesign, level: str,
-                        axes: dict[tuple[str, int, str], np.ndarray] | None = None):
+def design_mount_arrays(design: BraceDesign, level: str, axes: dict | None = None,
+                        free_cone_margin: float = np.deg2rad(8.0)):
     """The mounts of ``design`` on ring ``level`` as the arrays :func:`mount_rule_margins` takes,
     measured from the joint centres themselves: (mounts, theta (n,), standoff (n, k), dz (n, k),
-    axis (n, k, 3) or None). ``axes``: (3,) joint axes keyed ``(module, leg, end)``."""
+    axis (n, k, 3) or None, half_angle (n, k) or None). ``axes`` keyed ``(module, leg, end)``:
+    (3,) joint axes, or ``parts.axes.JointAxis`` (axis and largest bend ``max_dev``, from which
+    the free-cone half-angle ``max_dev + free_cone_margin``, capped at 75 deg, as the parts
+    build it)."""
     ring = design.rings[level]
     mounts = [m for m in design.mounts if m.ring == level]
     k = max((len(m.joints) for m in mounts), default=1)
@@ -379,6 +555,7 @@ def design_mount_arrays(design: BraceDesign, level: str,
     stand = np.full((len(mounts), k), np.nan)
     dz = np.full((len(mounts), k), np.nan)
     ax = np.zeros((len(mounts), k, 3))
+    beta = np.full((len(mounts), k), np.nan)
     for i, m in enumerate(mounts):
         ths = []
         for j, jt in enumerate(m.joints):
@@ -388,26 +565,34 @@ def design_mount_arrays(design: BraceDesign, level: str,
             stand[i, j] = _standoff_of(ring, p, th)
             dz[i, j] = p[2]
             if axes is not None:
-                ax[i, j] = axes[(jt.module, jt.leg, jt.end)]
+                a = axes[(jt.module, jt.leg, jt.end)]
+                if hasattr(a, "max_dev"):
+                    beta[i, j] = min(a.max_dev + free_cone_margin, np.deg2rad(75.0))
+                    a = a.axis
+                ax[i, j] = a
         theta[i] = float(np.angle(np.mean(np.exp(1j * np.array(ths))))) % (2 * np.pi)
     stand = np.where(np.isfinite(stand), stand, 0.0)
-    return mounts, theta, stand, dz, (ax if axes is not None else None)
+    has_beta = axes is not None and bool(np.isfinite(beta[np.isfinite(dz)]).all())
+    return (mounts, theta, stand, dz, (ax if axes is not None else None),
+            (np.where(np.isfinite(beta), beta, 0.0) if has_beta else None))
 
 
-def check_mounts(rules: MountRules, design: BraceDesign,
-                 axes: dict[tuple[str, int, str], np.ndarray] | None = None,
+def check_mounts(rules: MountRules, design: BraceDesign, axes: dict | None = None,
                  raise_on_violation: bool = True) -> dict[str, np.ndarray]:
     """Every mount of ``design`` against ``rules``: raises :class:`DesignError` naming the rule
     broken by the most and the mount breaking it most (with by how much and the fix); returns the margins per ring
-    (n_mounts_on_ring, len(MARGIN_COLUMNS)). ``axes``: (3,) joint axes keyed ``(module, leg,
-    end)`` in the ring frame (e.g. from ``parts.axes.joint_axes``), or None for the worst-case
-    radial tilt. ``raise_on_violation=False``: only return the margins."""
+    (n_mounts_on_ring, len(MARGIN_COLUMNS)). ``axes`` keyed ``(module, leg, end)``, ring frame:
+    ``parts.axes.joint_axes(design)`` (axes and largest bends: every column evaluated as the
+    parts build), bare (3,) axes (free cones at ``default_half_angle``), or None (worst-case
+    radial tilt; ``joint_clash`` and ``web_room`` not evaluated -- see :func:`export_check`).
+    ``raise_on_violation=False``: only return the margins."""
     out = {}
     for ring in design.rings:
-        mounts, theta, stand, dz, ax = design_mount_arrays(design, ring.level, axes)
+        mounts, theta, stand, dz, ax, beta = design_mount_arrays(design, ring.level, axes,
+                                                                 rules.free_cone_margin)
         if not mounts:
             continue
-        M = mount_rule_margins(rules, ring, theta, stand, dz, ax)
+        M = mount_rule_margins(rules, ring, theta, stand, dz, ax, beta, bolt_search=True)
         if raise_on_violation and (M < 0).any():
             # the worst violation: the rule broken by the most, on the mount that breaks it most
             c = int(np.argmin(M.min(axis=0)))
@@ -418,6 +603,51 @@ def check_mounts(rules: MountRules, design: BraceDesign,
                               f"{FIXES[name]}")
         out[ring.level] = M
     return out
+
+
+def check_layout(design: BraceDesign) -> None:
+    """The mounts' bookkeeping: unique names, known rings, every joint once, on its module's
+    ring and at its module's anchor. Raises :class:`DesignError` naming the mount."""
+    names = [m.name for m in design.mounts]
+    dup = {n for n in names if names.count(n) > 1}
+    if dup:
+        raise DesignError(f"mount name(s) {sorted(dup)} used twice; give every mount its own name")
+    seen: dict[tuple, str] = {}
+    for m in design.mounts:
+        if m.ring not in ("pelvic", "mid", "upper"):
+            raise DesignError(f"{m.name}: ring {m.ring!r} is not pelvic, mid or upper")
+        for j in m.joints:
+            key = (j.module, j.leg, j.end)
+            if key in seen:
+                raise DesignError(f"{m.name}: joint {key} is also carried by {seen[key]}")
+            seen[key] = m.name
+            mod = design.module(j.module)
+            want_ring = {("lower", "base"): "pelvic", ("lower", "platform"): "mid",
+                         ("upper", "base"): "mid", ("upper", "platform"): "upper"}[(j.module, j.end)]
+            if m.ring != want_ring:
+                raise DesignError(f"{m.name}: the {j.module} {j.end} joint belongs on the "
+                                  f"{want_ring} ring, not {m.ring}")
+            anchor = (mod.p_base if j.end == "base" else mod.p_platform)[j.leg]
+            if np.linalg.norm(anchor - j.p_R) > 1e-6:
+                raise DesignError(f"{m.name}: joint p_R differs from the {j.module} module's anchor "
+                                  f"{j.leg} by {np.linalg.norm(anchor - j.p_R) * 1e3:.2f} mm; "
+                                  f"regenerate the mounts")
+
+
+def check_fastener(ring: Ring, opts: PartOptions) -> None:
+    """The ring bolt's countersink and hole fit the band (thickness and width); raises
+    :class:`DesignError` naming the ring."""
+    s = opts.screw
+    dk = s.csk_dk + 2 * opts.print_tolerance
+    depth = dk / 2 - opts.hole_diameter / 2
+    if depth + opts.min_wall > ring.thickness or opts.hole_diameter >= ring.thickness:
+        raise DesignError(f"ring_{ring.level}: {s.name} fastener is too large for the "
+                          f"{ring.thickness * 1e3:.1f} mm thick ring (its countersink needs "
+                          f"{(depth + opts.min_wall) * 1e3:.1f} mm); use a smaller fastener or a "
+                          f"thicker ring")
+    if dk + 2 * opts.min_wall > ring.band_width:
+        raise DesignError(f"ring_{ring.level}: {s.name} countersink ({dk * 1e3:.1f} mm) does not "
+                          f"fit the {ring.band_width * 1e3:.0f} mm band; use a smaller fastener")
 
 
 def describe(rules: MountRules, column: str, ring: Ring | None = None) -> str:
@@ -436,6 +666,10 @@ def describe(rules: MountRules, column: str, ring: Ring | None = None) -> str:
         "joint_gap": f"joints of one mount >= {mm(rules.joint_gap)} apart in height",
         "spacing": f"mount centres >= {mm(rules.min_mount_spacing)} apart along the band",
         "joint_clash": "one joint's clevis must clear the other's U-joint swing and pin access",
+        "web_room": f"the leg's free space must leave a pad point >= {mm(rules.min_web_room)} "
+                    "outside it for the web",
+        "bolts": "two ring bolts' nut spot faces must clear the clevis and the legs' free space "
+                 "beside it",
         "wall": f"the {rules.fastener} countersink needs {mm(rules.countersink_depth)} depth and "
                 f"{mm(rules.countersink_diameter)} width plus {mm(rules.min_wall)} walls",
     }[column]
@@ -457,3 +691,99 @@ def _standoff_of(ring: Ring, p: np.ndarray, theta: float) -> float:
     n = np.array([ring.b * c, ring.a * s])
     n /= np.linalg.norm(n)
     return float((p[:2] - ring.point(theta, ring.thickness)[:2]) @ n)
+
+
+#: What :func:`export_check` does not evaluate (the built solids decide), with the rate measured
+#: by ``tests/parts/test_mount_property.py -m slow`` (see docs/parts.md).
+RESIDUAL_RISK = ("not evaluated without building: wall thickness and STL precision of the "
+                 "built solids, exact part overlaps; the occupied band arcs for the ring's "
+                 "opening and splits are estimated (bolt_room either side of each mount)")
+
+
+@dataclass(frozen=True)
+class ExportCheck:
+    """Verdict of :func:`export_check`. ok: no rule broken; reason: ``"ok"`` or the one-line
+    reason (the ``DesignError`` text the parts stage would raise); margins: per ring
+    (n_mounts, len(MARGIN_COLUMNS)) in m (empty when the layout itself is refused); residual:
+    what was not checked; seconds: wall time of the check."""
+
+    ok: bool
+    reason: str
+    margins: dict
+    residual: str
+    seconds: float
+
+
+def export_check(design: BraceDesign, options: PartOptions | None = None) -> ExportCheck:
+    """Will ``design`` export? Everything the parts stage refuses before building, without a
+    mesh boolean: the mounts' bookkeeping (:func:`check_layout`), the ring bolts' fit
+    (:func:`check_fastener`), every rule column with the joint axes and free cones the parts
+    use (``parts.axes.joint_axes``: ``joint_clash``, the tilt-dependent ``standoff_min`` and
+    ``web_room`` included), two joints on different rings whose clevises would collide, and
+    the ring's opening and splits on the estimated occupied arcs. ~0.1-0.2 s for a 24-mount
+    design (axes ~20 ms, margins ~70 ms). What it cannot see is :data:`RESIDUAL_RISK`; for
+    certainty build the parts (``parts.build_check``, seconds)."""
+    t0 = time.perf_counter()
+    opts = options or PartOptions()
+    margins: dict = {}
+
+    def verdict(ok: bool, reason: str) -> ExportCheck:
+        return ExportCheck(ok, reason, margins, RESIDUAL_RISK, time.perf_counter() - t0)
+
+    try:
+        check_layout(design)
+        for ring in design.rings:
+            check_fastener(ring, opts)
+        axes = joint_axes(design, opts.axis)
+        rules = MountRules.for_design(design, opts)
+        margins.update(check_mounts(rules, design, axes, raise_on_violation=False))
+        if any((M < 0).any() for M in margins.values()):
+            check_mounts(rules, design, axes)        # raises naming the worst violation
+        _check_cross_ring(design, rules)
+        for ring in design.rings:
+            curve = RingCurve(ring, ring.thickness)
+            busy = _busy_estimate(design, ring, rules, curve)
+            try:   # flat and axis-aligned bed orientations first: a full search is slow
+                choose_cuts(ring, f"ring_{ring.level}", busy, opts, curve, quick_fit=True)
+            except DesignError:
+                choose_cuts(ring, f"ring_{ring.level}", busy, opts, curve)
+    except DesignError as e:
+        return verdict(False, str(e))
+    return verdict(True, "ok")
+
+
+def _busy_estimate(design: BraceDesign, ring: Ring, rules: MountRules, curve: RingCurve
+                   ) -> list[tuple[float, float, str]]:
+    """Arc-length ranges (absolute, outer curve) the mounts on ``ring`` occupy, estimated as
+    ``bolt_room`` either side of the mount angle and of each joint (the pad a mount needs)."""
+    out = []
+    for m in design.mounts:
+        if m.ring != ring.level:
+            continue
+        s = [float(curve.s_of(m.theta))]
+        s += [float(curve.s_of(curve.nearest_theta(np.asarray(j.p_R)[None])[0])) for j in m.joints]
+        s = np.unwrap(np.array(s) / curve.perimeter * 2 * np.pi) * curve.perimeter / (2 * np.pi)
+        out.append((float(s.min()) - rules.bolt_room, float(s.max()) + rules.bolt_room, m.name))
+    return out
+
+
+def _check_cross_ring(design: BraceDesign, rules: MountRules) -> None:
+    """Two joints on different rings closer than two clevises' circumscribed radii plus a
+    U-joint swing: their mounts would overlap (the parts stage measures the exact overlap)."""
+    r_clevis = float(np.linalg.norm([rules.clevis_radius, rules.clevis_depth,
+                                     rules.clevis_half_width]))
+    need = 2 * r_clevis + rules.swing_radius
+    pts, names = [], []
+    for m in design.mounts:
+        T = design.rings[m.ring].T_PR
+        for j in m.joints:
+            pts.append(T[:3, :3] @ np.asarray(j.p_R) + T[:3, 3])
+            names.append((m.name, m.ring))
+    P = np.array(pts)
+    D = np.linalg.norm(P[:, None] - P[None], axis=-1)
+    for i in range(len(P)):
+        for k in range(i + 1, len(P)):
+            if names[i][1] != names[k][1] and D[i, k] < need:
+                raise DesignError(f"{names[i][0]} and {names[k][0]}: joints {D[i, k] * 1e3:.0f} mm "
+                                  f"apart on different rings, their clevises need "
+                                  f"{need * 1e3:.0f} mm; move one of the mounts")

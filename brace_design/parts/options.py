@@ -58,6 +58,32 @@ SCREW_LENGTHS = tuple(x * _MM for x in (6, 8, 10, 12, 14, 16, 18, 20, 22, 25, 30
 MATERIALS = {"PETG": 1270.0, "PLA": 1240.0, "ABS": 1040.0, "PA12": 1010.0}
 
 
+#: How far beyond each clevis ear the pin screw's access is kept free (m): a hex key's reach.
+ACCESS_LENGTH = 0.04
+
+
+def access_radius(opts: "PartOptions") -> float:
+    """Radius (m) kept free along the pin beyond each ear for the pin screw's head, nut and
+    driver."""
+    screw = opts.screw
+    return max(screw.shcs_dk, screw.nut_s / np.cos(np.pi / 6)) / 2 + 0.5e-3
+
+
+def spot_face_radius(opts: "PartOptions") -> float:
+    """Radius (m) of a ring bolt's nut spot face on the pad: the nut's corners + 2 mm for a
+    nut driver."""
+    return opts.screw.nut_s / np.cos(np.pi / 6) / 2 + 2.0e-3
+
+
+def bolt_room(opts: "PartOptions") -> float:
+    """Arc length (m) a mount's pad spans either side of its centre: the clevis half-width along
+    its pin, a wall, a nut spot face's radius and the pad's edge (its bolts then sit beside the
+    clevis). The mount rules' spacing is twice this; the pad is built at least this long (within
+    half-way to the neighbouring mounts), which ``web_room`` assumes."""
+    return (opts.ujoint_width / 2 + opts.ear_thickness + opts.min_wall + spot_face_radius(opts)
+            + opts.pad_edge)
+
+
 def screw_length(required: float) -> float:
     """Smallest stock length (m) >= ``required`` (m)."""
     for L in SCREW_LENGTHS:
