@@ -74,7 +74,7 @@ def optimise_anchors(rings: RingSet, actuator: ActuatorSpec | str | None = None,
                      budget: float = 1.0, threads: int = 2, polish: bool = True,
                      suggest_actuators: bool = True, baseline: bool = True,
                      progress: Callable | None = None, prescription=None, wide=None,
-                     scan=None) -> BraceDesign:
+                     scan=None, starts: list | None = None) -> BraceDesign:
     """Optimise the anchor layout of both modules on ``rings``.
 
     rings: the fitted rings (patient frame). actuator / actuator_upper: ActuatorSpec or catalogue
@@ -94,6 +94,9 @@ def optimise_anchors(rings: RingSet, actuator: ActuatorSpec | str | None = None,
     from ``scan``, the scan in the rings' patient frame, actuator per module from
     ``wide.actuators`` or the catalogue, mount sharing chosen), at the prescription (default
     preset when None); ``actuator`` / ``task`` arguments are then not used and must be None.
+    starts: design vectors (this layout's encoding, e.g. a previous run's
+    ``provenance["design_vector"]``) the search starts from, before the baseline's; with them
+    and ``baseline=False`` a run continues a previous one.
 
     Returns a BraceDesign whose ``metrics`` (SI, names with units) hold, per module, the verified
     scale and metrics at it, the baseline's and the ratios; ``provenance`` holds the settings,
@@ -144,12 +147,12 @@ def optimise_anchors(rings: RingSet, actuator: ActuatorSpec | str | None = None,
                             prescription)
 
     base_design, base_params = (None, None)
-    x0 = None
+    x0 = [np.asarray(x, float) for x in starts] if starts else None
     if baseline:
         base_design, base_params, base_starts = baseline_and_starts(
             rings, actuators, tasks, load, req, objective, seed, SEARCH["n_starts"])
-        x0 = [_encode_design(lay, d) for d in base_starts]
-        if not lay_opt.shared_mid:
+        x0 = (x0 or []) + [_encode_design(lay, d) for d in base_starts]
+        if not lay_opt.shared_mid and not starts:
             x0 = _separate_starts(problem, budget, base_starts) + x0
     x, res, history, polish_info, fine = _run_search(problem, budget, progress, x0, polish)
     claimed = {m: float(np.clip(fine.terms(x[None])[m]["scale"][0], 0.0, 1.0)) for m in MODULES}

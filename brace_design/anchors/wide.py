@@ -35,8 +35,7 @@ import numpy as np
 from ..actuators import DEFAULT_ACTUATOR, catalogue, get_actuator
 from ..errors import DesignError, FitError, ScanError
 from ..model import ActuatorSpec, BraceDesign, CorrectiveLoad, ModuleGeometry, RingSet
-from .. import parts as _parts  # noqa: F401  (mount_rules and parts.build import each other: parts first)
-from ..mount_rules import MountRules, check_mounts
+from ..mount_rules import MountRules, export_check
 from ..prescription import MODE_WORDS, MODES, Prescription, load_prescription
 from .baseline import symmetric_design
 from .fast import ModuleProblem, evaluate_chunked, objective_terms
@@ -170,22 +169,28 @@ def search_limits(req: Requirements, actuators) -> MountLimits:
 
 
 def mount_rule_check(design: BraceDesign) -> str:
-    """'ok' when every mount of ``design`` passes the parts' mount rules
-    (``mount_rules.check_mounts``), else the one-line reason."""
-    try:
-        check_mounts(MountRules.for_design(design), design)
-    except DesignError as e:
-        return str(e)
-    return "ok"
+    """'ok' when ``design`` will export (``mount_rules.export_check``: every mount rule with the
+    real joint axes, the bolts' fit, the rings' openings and splits; no mesh booleans), else the
+    one-line reason ``brace-design export`` would give."""
+    r = export_check(design)
+    return "ok" if r.ok else r.reason
 
 
 def _value(design: BraceDesign) -> tuple[int, float]:
+    """(modules at scale 1, summed objective) of a searched design."""
     met = sum(design.metrics[f"{m}.scale"] >= 1.0 for m in MODULES)
     v = 0.0
     for m in MODULES:
         S = design.metrics[f"{m}.scale"]
         v += S + LAMBDA * (design.metrics[f"{m}.worst_inv_kappa"] + (S >= 1.0))
     return met, v
+
+
+def _rank(run: tuple) -> tuple:
+    """Order of searched (design, record) pairs: a design that exports first (a design that
+    cannot be printed is no answer), then :func:`_value`."""
+    d, rec = run
+    return (rec["mount_rules"] == "ok",) + _value(d)
 
 
 def _trunk_field(scan, cands, rings: RingSet, limits):
@@ -277,10 +282,10 @@ def optimise_brace(rings: RingSet, *, scan=None, prescription: Prescription | st
     # 3. full searches
     runs = []
     n_sep = min(len(top), 2) if opt.mounts == "auto" else 0
-    n_runs = len(top) + n_sep
+    n_runs = len(top) + n_sep + 1          # + 1: continuing the best design when it falls short
     b_run = budget / n_runs
 
-    def run(c, shared: bool, run_seed: int):
+    def run(c, shared: bool, run_seed: int, starts=None):
         _, p, k, u, fl, fu = c
         rs = RingSet(ring_opts["pelvic"][p], ring_opts["mid"][k], ring_opts["upper"][u], rings.source)
         a_lo = _pick_gear(fams[fl][1], pref_ratio)
@@ -291,12 +296,14 @@ def optimise_brace(rings: RingSet, *, scan=None, prescription: Prescription | st
                              actuator_upper=a_up, requirements=req_run,
                              layout=dataclasses.replace(lay, shared_mid=shared), objective=objective,
                              seed=run_seed, budget=b_run, threads=threads, suggest_actuators=False,
-                             baseline=True)
+                             baseline=starts is None, starts=starts)
         rec = {"rings": _combo_words(cands, p, k, u), "ring_index": [p, k, u],
+               "top_index": top.index(c),
                "actuators": [a_lo.name, a_up.name], "mounts": "shared" if shared else "separate",
                "scale": [d.metrics[f"{m}.scale"] for m in MODULES],
                "worst_inv_kappa": [d.metrics[f"{m}.worst_inv_kappa"] for m in MODULES],
                "mount_rules": mount_rule_check(d), "seed": run_seed,
+               "continued": starts is not None,
                "seconds": time.perf_counter() - ts}
         runs.append((d, rec))
         return d
@@ -307,33 +314,51 @@ def optimise_brace(rings: RingSet, *, scan=None, prescription: Prescription | st
         tick("search", done, n_runs, float("nan"))
         run(c, shared_first, seed + ci)
         done += 1
-    best_d, best_rec = max(runs, key=lambda r: _value(r[0]))
+    best_d, best_rec = max(runs, key=_rank)
+
+    def done_ok(r) -> bool:                    # meets the prescription and exports
+        return _rank(r)[:2] == (True, 2)
+
     mount_reason = f"{opt.mounts} middle mounts requested" if opt.mounts != "auto" else ""
     if opt.mounts == "auto":
-        if _value(best_d)[0] == 2:
+        if done_ok((best_d, best_rec)):
             mount_reason = ("shared middle mounts (18 parts) already meet the prescription; separate "
                             "mounts were not needed")
         else:
-            best_shared = best_d
+            best_shared = (best_d, best_rec)
             # separate mounts on the best shared combinations, best first: a module's middle
             # joints then move freely of the other module's
-            order = sorted(range(len(top)), key=lambda i: _value(runs[i][0]), reverse=True)
+            order = sorted(range(len(top)), key=lambda i: _rank(runs[i]), reverse=True)
             for i in order[:n_sep]:
                 tick("search", done, n_runs, float("nan"))
                 run(top[i], False, seed + len(top) + i)
                 done += 1
-                if _value(runs[-1][0])[0] == 2:
+                if done_ok(runs[-1]):
                     break
             sep = [r for r in runs if r[1]["mounts"] == "separate"]
-            d_sep, rec_sep = max(sep, key=lambda r: _value(r[0]))
-            vs, vh = _value(d_sep), _value(best_shared)
-            if vs > vh:
+            best_sep = max(sep, key=_rank)
+            vs, vh = _value(best_sep[0]), _value(best_shared[0])
+            why = lambda r: "" if r[1]["mount_rules"] == "ok" else ", does not export"  # noqa: E731
+            if _rank(best_sep) > _rank(best_shared):
                 mount_reason = (f"separate middle mounts (24 parts): modules met {vs[0]}/2, objective "
-                                f"{vs[1]:.3f}, vs shared {vh[0]}/2, {vh[1]:.3f}")
-                best_d, best_rec = d_sep, rec_sep
+                                f"{vs[1]:.3f}{why(best_sep)}, vs shared {vh[0]}/2, {vh[1]:.3f}"
+                                f"{why(best_shared)}")
+                best_d, best_rec = best_sep
             else:
                 mount_reason = (f"shared middle mounts (18 parts): separate mounts reached no more "
-                                f"(met {vs[0]}/2, objective {vs[1]:.3f} vs {vh[0]}/2, {vh[1]:.3f})")
+                                f"(met {vs[0]}/2, objective {vs[1]:.3f}{why(best_sep)} vs {vh[0]}/2, "
+                                f"{vh[1]:.3f}{why(best_shared)})")
+    if not done_ok((best_d, best_rec)):
+        # the searches are short and their outcome noisy; continuing the best one from its own
+        # layout (a fresh seed, no baseline starts) is what closed the example's gap: its upper
+        # module went from 0.81 to 1.0 in one continuation at budget 0.25
+        tick("search", done, n_runs, float("nan"))
+        c = top[best_rec["top_index"]]
+        run(c, best_rec["mounts"] == "shared", seed + 2 * len(top) + 1,
+            starts=[best_d.provenance["design_vector"]])
+        if _rank(runs[-1]) > _rank((best_d, best_rec)):
+            best_d, best_rec = runs[-1]
+            mount_reason += "; the best design was then searched once more from its own layout"
     tick("search", n_runs, n_runs, float("nan"))
     met = _value(best_d)[0] == 2
 
@@ -344,7 +369,7 @@ def optimise_brace(rings: RingSet, *, scan=None, prescription: Prescription | st
             if rec is best_rec:
                 continue
             words = (f"{rec['rings']}, actuators {rec['actuators'][0]} / {rec['actuators'][1]}, "
-                     f"{rec['mounts']} mounts")
+                     f"{rec['mounts']} mounts" + (" (continued search)" if rec["continued"] else ""))
             fixes.append({"kind": "alternative", "what": words, "met": _value(d)[0] == 2,
                           "scale": rec["scale"], "evaluated": "full search + dense verification"})
     reach_metrics, reach_lines = design_reach(best_d, presc, req)
