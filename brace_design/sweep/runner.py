@@ -29,7 +29,8 @@ from ..errors import BraceDesignError
 from ..io import atomic_write_text, dumps_json
 from . import results as _res
 from .spec import SweepSpec, load_spec
-from .worker import init_worker, package_version, run_case
+from .worker import (init_worker, package_version, patient_key, run_case, run_cases,
+                     thread_environ)
 
 EXECUTORS = ("local", "serial", "dask")
 MANIFEST = "sweep.json"
@@ -101,6 +102,41 @@ def versions() -> dict:
 # ------------------------------------------------------------------------------------------------
 
 
+#: at most this many cases per task (a lost worker re-runs at most this many; rows stream back
+#: per task)
+MAX_CASES_PER_TASK = 16
+
+
+def plan_tasks(todo, workers: int, max_per_task: int = MAX_CASES_PER_TASK) -> list[list]:
+    """Group the cases into tasks: consecutive cases of one patient (same
+    :func:`~brace_design.sweep.worker.patient_key`: they share the worker's fitted rings and trunk
+    field, ~2-4 s per patient, so a patient is prepared once, on one worker, rather than once
+    per worker that happens to draw one of its cases), split so that there are at least
+    ~3 tasks per worker (the last tasks of a run finish close together) and at most
+    ``max_per_task`` cases per task. Cases of different patients are never batched: each costs
+    seconds, so a task's scheduling overhead (milliseconds) is negligible beside it.
+    Returns the tasks in the cases' order (a list of lists of cases)."""
+    groups: list[list] = []
+    last = None
+    for c in todo:
+        k = patient_key(c)
+        if k != last:
+            groups.append([])
+            last = k
+        groups[-1].append(c)
+    want = 3 * max(1, workers)
+    # the most cases per task that still gives >= want tasks (or one case per task)
+    size = max_per_task
+    while size > 1 and sum(math.ceil(len(g) / size) for g in groups) < want:
+        size -= 1
+    tasks = []
+    for g in groups:
+        n = math.ceil(len(g) / size)
+        k = math.ceil(len(g) / n)        # even chunks: 9 cases at size 8 -> 5 + 4, not 8 + 1
+        tasks += [g[i:i + k] for i in range(0, len(g), k)]
+    return tasks
+
+
 def _iter_serial(todo, save: bool, **_) -> Iterator[dict]:
     for c in todo:
         yield run_case(c, save)
@@ -138,24 +174,47 @@ def _init_local_worker(parent_pid: int) -> None:
     _exit_with_parent(parent_pid)
 
 
+class _spawn_environ:
+    """Context: ``os.environ`` updated with ``env`` while the pool spawns its workers (a spawned
+    child copies the parent's environment, so its numpy / numba load with one thread each),
+    restored after."""
+
+    def __init__(self, env: dict):
+        self.env, self.old = env, {}
+
+    def __enter__(self):
+        self.old = {k: os.environ.get(k) for k in self.env}
+        os.environ.update(self.env)
+
+    def __exit__(self, *exc):
+        for k, v in self.old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 def _iter_local(todo, save: bool, workers: int, **_) -> Iterator[dict]:
-    """ProcessPoolExecutor with the spawn start method (safe with threads, same on every OS);
-    at most 2 x workers cases in flight, so an interrupt loses little and memory stays flat.
-    Workers exit when this process dies (:func:`_exit_with_parent`)."""
+    """ProcessPoolExecutor with the spawn start method (safe with threads, same on every OS),
+    the workers spawned with one compute thread each (:func:`thread_environ`); tasks from
+    :func:`plan_tasks`, at most 2 x workers in flight, so an interrupt loses little and memory
+    stays flat. Workers exit when this process dies (:func:`_exit_with_parent`)."""
     ctx = multiprocessing.get_context("spawn")
     ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_local_worker,
                              initargs=(os.getpid(),))
-    it = iter(todo)
+    it = iter(plan_tasks(todo, workers))
     pending: dict = {}
+    env = _spawn_environ(thread_environ())
 
     def submit() -> None:
-        c = next(it, None)
-        if c is not None:
-            pending[ex.submit(run_case, c, save)] = c
+        t = next(it, None)
+        if t is not None:
+            pending[ex.submit(run_cases, t, save)] = t
 
     try:
-        for _ in range(2 * workers):
-            submit()
+        with env:  # the pool spawns its processes as the first tasks are submitted
+            for _ in range(2 * workers):
+                submit()
         while pending:
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for f in done:
@@ -167,8 +226,9 @@ def _iter_local(todo, save: bool, workers: int, **_) -> Iterator[dict]:
                         "a sweep worker process died (out of memory or killed); the rows "
                         "finished so far are saved: rerun with --resume (fewer --workers if "
                         "memory is short)") from None
-                yield res
-                submit()
+                yield from res
+                with env:
+                    submit()
     except BaseException:
         # interrupted (Ctrl-C, a progress callback, a dead worker): stop the running cases now
         # rather than letting the interpreter's exit wait for them (a case can take minutes)
@@ -206,8 +266,10 @@ def _dask_client(address, workers: int | None, cluster_kwargs: dict | None):
 
 def _iter_dask(todo, save: bool, workers: int | None, address=None, cluster_kwargs=None,
                run_id: str = "", info: dict | None = None, **_) -> Iterator[dict]:
-    """Dask futures, at most 2 x (worker threads) in flight. A worker that dies on a case
-    (Dask gives up after its retries: KilledWorker) gives that case an ``error`` row."""
+    """Dask futures of :func:`plan_tasks` batches, at most 2 x (worker threads) in flight. A
+    worker lost mid-task has its task re-run elsewhere by the scheduler; a task that kills its
+    workers repeatedly (Dask gives up: KilledWorker) gives its cases ``error`` rows. Each worker
+    process pins itself to one compute thread on its first task (``worker.limit_threads``)."""
     from distributed import as_completed
 
     from .worker import error_result
@@ -223,28 +285,28 @@ def _iter_dask(todo, save: bool, workers: int | None, address=None, cluster_kwar
         if info is not None:
             info.update(scheduler=client.scheduler.address if client.scheduler else None,
                         dask_worker_threads=nthreads)
-        it = iter(todo)
+        it = iter(plan_tasks(todo, nthreads))
         by_key: dict = {}
         ac = as_completed()
 
         def submit() -> None:
-            c = next(it, None)
-            if c is not None:
-                f = client.submit(run_case, c, save, key=f"brace-case-{c.case_id}-{run_id}",
-                                  pure=False)
-                by_key[f.key] = c
+            t = next(it, None)
+            if t is not None:
+                f = client.submit(run_cases, t, save, pure=False,
+                                  key=f"brace-cases-{t[0].case_id}-{len(t)}-{run_id}")
+                by_key[f.key] = t
                 ac.add(f)
 
         for _ in range(2 * nthreads):
             submit()
         for f in ac:
-            c = by_key.pop(f.key)
+            t = by_key.pop(f.key)
             try:
                 res = f.result()
             except Exception as e:  # noqa: BLE001 - KilledWorker, lost connection ...
-                res = error_result(c, e)
+                res = [error_result(c, e) for c in t]
             f.release()
-            yield res
+            yield from res
             submit()
     finally:
         for o in owned:
@@ -289,7 +351,8 @@ def run_sweep(spec: SweepSpec | str | Path, out_dir: str | Path, executor: str =
               progress: Callable[[int, int, dict], None] | None = None, *, resume: bool = False,
               retry_failed: bool = False, save_designs: bool | None = None,
               batch_size: int | None = None, flush_seconds: float = 60.0,
-              cluster_kwargs: dict | None = None) -> SweepSummary:
+              cluster_kwargs: dict | None = None, cases: list | None = None,
+              manifest_extra: dict | None = None) -> SweepSummary:
     """Run every case of ``spec`` not yet in ``out_dir`` and append the rows (Parquet).
 
     spec: a SweepSpec or a TOML path. executor: ``"local"`` (process pool, spawn; default
@@ -303,7 +366,10 @@ def run_sweep(spec: SweepSpec | str | Path, out_dir: str | Path, executor: str =
     ``retry_failed`` failed / error rows are run again; the new row supersedes the old in
     :func:`load_results`). save_designs: override the spec's flag (design.json per ok case).
     Rows are flushed every ``batch_size`` (default: the spec's) rows or ``flush_seconds``, and
-    on an interrupt (KeyboardInterrupt re-raised after the flush).
+    on an interrupt (KeyboardInterrupt re-raised after the flush). cases: run these cases
+    instead of ``spec.cases()`` (a study that builds its own list, e.g. ``brace_design.population``;
+    the spec is then the template recorded in spec.toml); manifest_extra: more keys for
+    sweep.json (the study's own record, e.g. its seed and options).
 
     Use from a script under ``if __name__ == "__main__":`` (the spawn start method re-imports
     the main module in each worker). Returns a :class:`SweepSummary`.
@@ -322,12 +388,13 @@ def run_sweep(spec: SweepSpec | str | Path, out_dir: str | Path, executor: str =
     batch = batch_size or spec.batch_size
     out = Path(out_dir).absolute()
     check_out_dir(out, resume)
-    cases = spec.cases()
+    cases = spec.cases() if cases is None else list(cases)
     out.mkdir(parents=True, exist_ok=True)
     lock = _acquire_lock(out)
     try:
         return _run_locked(spec, out, cases, executor, address, workers, progress, resume,
-                           retry_failed, save, batch, flush_seconds, cluster_kwargs, t_start)
+                           retry_failed, save, batch, flush_seconds, cluster_kwargs, t_start,
+                           manifest_extra or {})
     finally:
         lock.unlink(missing_ok=True)
 
@@ -372,7 +439,7 @@ def _acquire_lock(out: Path) -> Path:
 
 
 def _run_locked(spec, out, cases, executor, address, workers, progress, resume, retry_failed,
-                save, batch, flush_seconds, cluster_kwargs, t_start) -> SweepSummary:
+                save, batch, flush_seconds, cluster_kwargs, t_start, extra) -> SweepSummary:
     done = _res.done_case_ids(out, include_failed=not retry_failed)
     todo = [c for c in cases if c.case_id not in done]
     _res.remove_stale_temporaries(out)
@@ -400,6 +467,7 @@ def _run_locked(spec, out, cases, executor, address, workers, progress, resume, 
                      "n_cases": len(cases), "units": "SI in the results (column names carry "
                      "units); mm / deg in spec.toml",
                      "results": f"{_res.RESULTS}/part-*.parquet (brace_design.sweep.load_results)"})
+    manifest.update(extra)
     manifest.setdefault("created_utc", run_rec["started_utc"])
     manifest.setdefault("runs", []).append(run_rec)
     atomic_write_text(out / SPEC_FILE, spec.to_toml())

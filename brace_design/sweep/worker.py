@@ -46,11 +46,19 @@ _RINGS_CACHE_SIZE = 8
 _RINGS_LOCK = threading.Lock()
 
 
-def _rings_key(case) -> str:
+def patient_key(case) -> str:
+    """Content hash (sha256 hex) of what a case's rings and trunk field depend on: the generator
+    parameters of a synthetic patient, or the patient file's content hash, and the clearance.
+    Cases that differ only in actuator, task, layout, prescription or seed share it, so they
+    share the per-process caches (``_RINGS_CACHE``, ``_FIELD_CACHE``) and are batched into one
+    task by the runner (see ``runner.plan_tasks``)."""
+    import hashlib
     import json
-    run = {k: v for k, v in case.run.items() if k != "actuators"}
-    return json.dumps([run, case.inputs.get("patient_file_sha256"),
+    run = {k: v for k, v in case.run.items() if k not in ("actuators", "file", "scan_file")}
+    text = json.dumps([run, case.inputs.get("patient_file_sha256"),
                        repr(case.inputs.get("clearance_m"))], sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
+
 
 
 def fit_case_rings(case, timings: dict):
@@ -59,7 +67,7 @@ def fit_case_rings(case, timings: dict):
     the generator writes z up, y anterior), a scan file fitted the same way, or a rings.json read
     as is (no scan). The Scan is the fitted scan in the patient frame (``FitReport.scan``).
     ``timings`` receives time_scan_s, time_fit_s (s; ~0 when cached) and rings_cached."""
-    key = _rings_key(case)
+    key = patient_key(case)
     with _RINGS_LOCK:  # Dask workers may run several cases in threads of one process
         hit = _RINGS_CACHE.get(key)
     if hit is not None:
@@ -124,7 +132,7 @@ def case_requirements(case, rings, scan, timings: dict):
     if case.inputs["torso_model"] == "scan":
         import dataclasses
 
-        key = _rings_key(case)
+        key = patient_key(case)
         with _RINGS_LOCK:
             field = _FIELD_CACHE.get(key)
         if field is None:
@@ -161,15 +169,22 @@ def _scan_field(case, rings, scan, limits):
     return scan_trunk_distance(scan, rings, limits)
 
 
-def design_case(case, rings, requirements=None):
+def design_case(case, rings, requirements=None, scan=None):
     """The optimise stage (:func:`brace_design.stages.optimise.optimise_design`, as ``run`` and
     ``optimise`` call it) with the case's settings; threads=1: parallelism is across cases. A
-    partial design is a row, not an error (accept_partial)."""
+    partial design is a row, not an error (accept_partial). ``search = "wide"`` gives the stage
+    the scan (patient frame, m) and the case's mount sharing, so the ring heights move in their
+    windows (``anchors.wide``); the case's actuators stay fixed."""
+    from ..errors import DesignError
     from ..model import ActuatorSpec
     from ..stages.optimise import optimise_design
     from ..stages.options import OptimiseOptions
 
     ins = case.inputs
+    wide = ins.get("search", "fixed") == "wide"
+    if wide and scan is None:
+        raise DesignError("search 'wide' needs the patient's scan (this rings.json records none "
+                          "found unchanged); use search = 'fixed' or give the scan")
     acts = {m: ActuatorSpec(**case.run["actuators"][m]) for m in ("lower", "upper")}
     opts = OptimiseOptions(actuator=acts["lower"], actuator_upper=acts["upper"],
                            seed=ins["seed"], budget=ins["budget"], objective=ins["objective"],
@@ -177,8 +192,12 @@ def design_case(case, rings, requirements=None):
                            asymmetric=not ins["symmetric"],
                            hole_pitch_mm=(ins["hole_pitch_m"] * 1e3) if ins["hole_pitch_m"] else None,
                            accept_partial=True, suggest=ins["suggest_actuators"],
-                           polish=ins["polish"], baseline=ins["baseline"], threads=1)
-    return optimise_design(rings, opts, requirements=requirements or opts.requirements())
+                           polish=ins["polish"], baseline=ins["baseline"], threads=1,
+                           prescription=ins.get("prescription") or "default",
+                           fixed_rings=not wide,
+                           mounts="shared" if ins["shared_mid"] else "separate")
+    return optimise_design(rings, opts, requirements=requirements or opts.requirements(),
+                           scan=scan if wide else None)
 
 
 def run_case(case, save_design: bool = False) -> dict:
@@ -200,12 +219,16 @@ def run_case(case, save_design: bool = False) -> dict:
         rings, scan = fit_case_rings(case, timings)
         req = case_requirements(case, rings, scan, timings)
         t = time.perf_counter()
-        design = design_case(case, rings, req)
+        design = design_case(case, rings, req, scan)
         timings["time_optimise_s"] = time.perf_counter() - t
+        rings = design.rings            # the wider search's rings sit at other heights
         typed = DesignMetrics.from_design(design)
         metrics = typed.to_flat()
         row.update(status="ok", error=None, error_type=None)
         row["min_scale"] = typed.min_scale
+        for m, prov in (design.provenance.get("modules") or {}).items():
+            # the constraints that stop the module's scale from growing (anchors.verify)
+            row[f"{m}.binding"] = ",".join((prov or {}).get("binding") or [])
         if save_design:
             from ..model import to_json
             design_json = to_json(design)
@@ -246,14 +269,70 @@ def error_result(case, exc: BaseException) -> dict:
     return {"row": row, "design_json": None}
 
 
-#: BLAS/OpenMP thread variables set to 1 in each worker process (parallelism is across cases)
+#: thread-pool variables of the compiled libraries (OpenMP, OpenBLAS, MKL, Accelerate, numexpr,
+#: numba), read once when each library loads: set to the worker's compute threads before its
+#: process imports numpy or numba (the runner spawns its pool with them in the environment)
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
-               "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
+               "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS", "NUMBA_NUM_THREADS")
+#: environment variable giving a sweep worker's compute threads (default 1: parallelism is
+#: across cases; a case's search always runs with threads=1)
+WORKER_THREADS_VAR = "BRACE_DESIGN_WORKER_THREADS"
+
+_THREADS_SET: list = []
+
+
+def worker_threads() -> int:
+    """Compute threads per worker process: ``$BRACE_DESIGN_WORKER_THREADS`` or 1."""
+    v = os.environ.get(WORKER_THREADS_VAR, "1")
+    try:
+        n = int(v)
+    except ValueError:
+        raise BraceDesignError(f"{WORKER_THREADS_VAR}={v!r} is not an integer; set it to the "
+                               "compute threads per sweep worker (1 is best with one worker per "
+                               "core)") from None
+    if n < 1:
+        raise BraceDesignError(f"{WORKER_THREADS_VAR}={n} must be >= 1")
+    return n
+
+
+def thread_environ(threads: int | None = None) -> dict:
+    """{variable: value} pinning each compiled library's pool to ``threads`` (default
+    :func:`worker_threads`) in a process started with it."""
+    n = worker_threads() if threads is None else threads
+    return {v: str(n) for v in THREAD_VARS} | {WORKER_THREADS_VAR: str(n)}
+
+
+def limit_threads() -> dict:
+    """Pin this worker process to :func:`worker_threads` compute threads, once per process:
+    the variables for libraries not loaded yet, and ``threadpoolctl`` for BLAS / OpenMP pools
+    already loaded (a Dask worker, or a pool whose parent imported numpy first, has them at the
+    machine's core count: two workers x two BLAS threads on two cores oversubscribe). Returns
+    {library: threads} as threadpoolctl then reports them."""
+    if not _THREADS_SET:
+        n = worker_threads()
+        for k, v in thread_environ(n).items():
+            os.environ[k] = v
+        try:
+            from threadpoolctl import threadpool_limits
+            threadpool_limits(limits=n)      # not a context: the limit stays for the process
+        except ImportError:                  # pragma: no cover - in the sweep extra
+            pass
+        _THREADS_SET.append(n)
+    try:
+        from threadpoolctl import threadpool_info
+        return {i["internal_api"]: i["num_threads"] for i in threadpool_info()}
+    except ImportError:                      # pragma: no cover
+        return {}
 
 
 def init_worker() -> None:
-    """Process-pool initializer: one BLAS thread per worker. This module imports no numpy, so
-    under the spawn start method this runs before numpy loads (unless the main script imports it
-    at top level, in which case the BLAS pool keeps its default size)."""
-    for v in THREAD_VARS:
-        os.environ.setdefault(v, "1")
+    """Process-pool initializer: one compute thread per worker (see :func:`limit_threads`)."""
+    limit_threads()
+
+
+def run_cases(cases, save_design: bool = False) -> list[dict]:
+    """Run a batch of cases (one task; the runner batches the cases of one patient, which share
+    this process's ring and trunk-field caches) in this process, one compute thread. Returns
+    the :func:`run_case` results in order."""
+    limit_threads()
+    return [run_case(c, save_design) for c in cases]
