@@ -20,7 +20,8 @@ from pathlib import Path
 
 RESULTS = "results"
 _STR = {"case_id", "patient", "patient_kind", "patient_file", "patient_file_sha256", "sex",
-        "actuator", "actuator_upper", "torso_model", "torso_model_requested", "torso_model_note", "objective", "status", "error", "error_type", "worker",
+        "actuator", "actuator_upper", "torso_model", "torso_model_requested", "torso_model_note", "objective", "status", "error", "error_type", "worker", "prescription", "search",
+        "lower.binding", "upper.binding",
         "finished_utc", "brace_design_version", "run_id"}
 _INT = {"case_index", "seed", "batch"}
 _BOOL = {"adult", "shared_mid", "symmetric", "polish", "baseline", "suggest_actuators",

@@ -47,6 +47,11 @@ TORSO_MODELS = ("auto", "scan", "rings")
 #: follows the model actually used (``torso_model``), so "auto" and "scan" on a synthetic patient
 #: are one case
 TORSO_NOTE_COLUMNS = ("torso_model_requested", "torso_model_note")
+#: the optimise stage's default prescription; not part of the case id (sweeps written before the
+#: prescription axis ran at it, and their case ids stay valid)
+DEFAULT_PRESCRIPTION = "default"
+#: the anchor searches a case may run (see DesignSpace)
+SEARCHES = ("fixed", "wide")
 
 
 class SpecError(BraceDesignError):
@@ -126,6 +131,8 @@ _DESIGN = (
     _F("hole_pitch_mm", "hole_pitch_m", "float", axis=True, factor=1000.0, lo=0, hi=200, unit="mm"),
     _F("clearance_mm", "clearance_m", "float", axis=True, factor=1000.0, lo=0, hi=100, unit="mm"),
     _F("torso_model", "torso_model", "str", axis=True, choices=TORSO_MODELS),
+    _F("prescription", "prescription", "str", axis=True),
+    _F("search", "search", "str", axis=True, choices=SEARCHES),
     _F("actuators_file", "actuators_file", "path", optional=True),
 )
 _OPT = (
@@ -201,7 +208,14 @@ class DesignSpace:
     leg-torso clearance against the scan's trunk signed-distance field (``"scan"``,
     ``scans.distance``; ~2 s more per patient and process), the rings' ellipse surrogate
     (``"rings"``), or ``"auto"`` (default): the scan whenever the patient has one, as
-    ``brace-design optimise`` does (see :data:`TORSO_MODELS`)."""
+    ``brace-design optimise`` does (see :data:`TORSO_MODELS`). prescription: preset names
+    (``prescription.PRESETS``) or prescription files (absolute paths once read; relative ones
+    are relative to the spec file); the search meets it at task_scale 1 (``prescription.met``
+    and the ``<module>.reach_axis.<axis>`` columns), a task_scale other than 1 scales the default
+    ellipsoid instead, as ``brace-design optimise --task-scale``. search: ``"fixed"`` (the
+    fitted rings, the fast search) or ``"wide"`` (``anchors.wide``: the ring heights move in
+    their windows, as ``brace-design optimise`` does with a scan; the case's actuator and mount
+    sharing are kept; needs the patient's scan, slower)."""
 
     actuator: Axis = ("L16-50-150",)
     actuator_upper: Axis = (SAME,)
@@ -211,6 +225,8 @@ class DesignSpace:
     hole_pitch_m: Axis = (0.0,)
     clearance_m: Axis = (0.005,)
     torso_model: Axis = ("auto",)
+    prescription: Axis = (DEFAULT_PRESCRIPTION,)
+    search: Axis = ("fixed",)
     actuators_file: str | None = None
 
 
@@ -442,12 +458,29 @@ def _from_dict(doc: dict, base: Path, where: str) -> SweepSpec:
                      where, base)
     files = _section(pats.get("files"), _FILES, FilePatients, "patients.files", where, base)
     design = _section(sections.get("design", {}), _DESIGN, DesignSpace, "design", where, base)
+    design = dataclasses.replace(design, prescription=tuple(
+        _prescription(v, base, where) for v in design.prescription))
     opt = _section(sections.get("optimiser", {}), _OPT, OptimiserOptions, "optimiser", where, base)
     out = _section(sections.get("output", {}), _OUT, dict, "output", where, base)
     spec = SweepSpec(synthetic=synth, files=files, design=design, optimiser=opt,
                      **top, **out)
     check_spec(spec, where)
     return spec
+
+
+def _prescription(v: str, base: Path, where: str) -> str:
+    """A preset name as is, a prescription file as an absolute path, checked by reading it."""
+    from ..prescription import PRESETS, load_prescription
+
+    if v in PRESETS:
+        return v
+    p = Path(v) if Path(v).is_absolute() else (base / v).resolve()
+    try:
+        load_prescription(p)
+    except BraceDesignError as e:
+        raise SpecError(f"{where}: design.prescription = {v!r}: {e} (presets: "
+                        f"{', '.join(PRESETS)}; relative files are relative to the spec)") from None
+    return str(p)
 
 
 def check_spec(spec: SweepSpec, where: str = "spec") -> None:
@@ -838,7 +871,11 @@ def _case_inputs(spec: SweepSpec, p: dict, d: dict, actuators: dict) -> tuple[di
         polish=spec.optimiser.polish, baseline=spec.optimiser.baseline,
         suggest_actuators=spec.optimiser.suggest_actuators,
         seed=int(d["optimiser.seeds"]),
+        prescription=d["design.prescription"],
+        search=d["design.search"],
     )
+    if inputs["prescription"] != DEFAULT_PRESCRIPTION and Path(inputs["prescription"]).is_file():
+        run["prescription_sha256"] = file_sha256(inputs["prescription"])
     run["actuators"] = {"lower": dataclasses.asdict(actuators[act]),
                         "upper": dataclasses.asdict(actuators[act_up])}
     return inputs, run
@@ -857,9 +894,14 @@ def _canon(x):
 def case_id(inputs: dict, run: dict) -> str:
     """16 hex digits of sha256 over the canonical JSON of the case's inputs (floats to 12
     significant digits; file paths replaced by their content hash; actuator datasheets in full;
-    the torso model by the one used, not the one asked for: :data:`TORSO_NOTE_COLUMNS`)."""
+    the torso model by the one used, not the one asked for: :data:`TORSO_NOTE_COLUMNS`; the
+    default prescription and the fixed search left out, so ids from before those axes hold)."""
     ins = {k: v for k, v in inputs.items()
-           if k not in ("patient_file", "patient") + TORSO_NOTE_COLUMNS}
+           if k not in ("patient_file", "patient") + TORSO_NOTE_COLUMNS
+           and not (k == "prescription" and v == DEFAULT_PRESCRIPTION)
+           and not (k == "search" and v == "fixed")}
+    if "prescription_sha256" in run:              # a file counts by its content, not its path
+        ins.pop("prescription")
     r = {k: v for k, v in run.items() if k not in ("file", "scan_file")}
     text = json.dumps({"inputs": _canon(ins), "run": _canon(r)}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
