@@ -29,6 +29,7 @@ COMMANDS = (
     "run",
     "view",
     "sweep",
+    "population",
     "replay",
     "verify",
 )

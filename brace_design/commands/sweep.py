@@ -8,6 +8,7 @@ command: it exits 0 once the sweep has run, whatever the cases' status.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from pathlib import Path
 from typing import Optional
@@ -37,13 +38,34 @@ def summary_table(summary, console=None):
     return t
 
 
+@contextlib.contextmanager
+def sweep_progress(console, quiet: bool = False):
+    """A rich progress bar (cases done / total, ok / failed / error counts, elapsed, ETA) as a
+    ``run_sweep`` progress callback: ``with sweep_progress(console) as progress: ...``."""
+    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                               TimeElapsedColumn, TimeRemainingColumn)
+
+    counts = {"ok": 0, "failed": 0, "error": 0}
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TextColumn("{task.fields[counts]}"), TimeElapsedColumn(), TimeRemainingColumn(),
+                  console=console, disable=quiet, transient=False) as prog:
+        tid = prog.add_task("cases", total=None, counts="")
+
+        def progress(done, total, row):
+            if row is not None:
+                counts[row["status"] if row["status"] in counts else "error"] += 1
+            prog.update(tid, completed=done, total=total,
+                        counts=f"ok {counts['ok']}  failed {counts['failed']}  "
+                               f"error {counts['error']}")
+
+        yield progress
+
+
 def run_sweep(spec: Path, out: Path, *, dask: Optional[str] = None, workers: Optional[int] = None,
               resume: bool = False, retry_failed: bool = False, save_designs: bool = False,
               serial: bool = False, quiet: bool = False, console=None):
     """The command's body as a function (CLI, tests). Returns the SweepSummary."""
     from rich.console import Console
-    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
-                               TimeElapsedColumn, TimeRemainingColumn)
 
     from ..errors import BraceDesignError
     from ..sweep import run_sweep as _run, load_spec
@@ -59,19 +81,7 @@ def run_sweep(spec: Path, out: Path, *, dask: Optional[str] = None, workers: Opt
     if not quiet:
         console.print(f"sweep {s.name!r}: {n} cases ({s.sampling}), executor {executor}"
                       + (f" at {dask}" if dask else "") + f", results in {out}")
-    counts = {"ok": 0, "failed": 0, "error": 0}
-    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                  TextColumn("{task.fields[counts]}"), TimeElapsedColumn(), TimeRemainingColumn(),
-                  console=console, disable=quiet, transient=False) as prog:
-        tid = prog.add_task("cases", total=None, counts="")
-
-        def progress(done, total, row):
-            if row is not None:
-                counts[row["status"] if row["status"] in counts else "error"] += 1
-            prog.update(tid, completed=done, total=total,
-                        counts=f"ok {counts['ok']}  failed {counts['failed']}  "
-                               f"error {counts['error']}")
-
+    with sweep_progress(console, quiet) as progress:
         summary = _run(s, out, executor=executor, address=dask, workers=workers,
                        progress=progress, resume=resume, retry_failed=retry_failed,
                        save_designs=save_designs or None)
