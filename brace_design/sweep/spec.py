@@ -25,11 +25,15 @@ import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal, Optional, Union
 
 import numpy as np
+import tomli_w
+from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, StrictBool,
+                      StrictStr, StringConstraints, TypeAdapter, ValidationError, create_model)
 
 from ..errors import BraceDesignError
+from ..io import resolve_named_scan, sha256_file
 
 #: largest number of cases a spec may expand to (a typo such as n = 1000 on four axes)
 MAX_CASES = 200_000
@@ -343,100 +347,198 @@ def _range_hint(f: _F) -> str:
         (f" in {parts[0]}" if parts else "")
 
 
-def _scalar(f: _F, v, name: str, where: str, base: Path):
-    """One edge-unit value -> SI value, or SpecError naming the field and the fix."""
-    bad = SpecError(f"{where}: {name} = {v!r} is not valid; use {_range_hint(f)}")
+# The declared schema: each field table above becomes a pydantic model of its TOML section
+# (edge units) - types, ranges (inclusive), choices and unknown keys are checked by pydantic;
+# a failure is turned into one line naming the field, the value and what is allowed.
+
+
+def _no_bool_or_str(v):
+    # TOML true / "3" are not numbers here (pydantic's lax mode would take them)
+    if isinstance(v, (bool, str)):
+        raise ValueError("not a number")
+    return v
+
+
+def _integral(v):
+    v = _no_bool_or_str(v)
+    if isinstance(v, float) and (not math.isfinite(v) or v != int(v)):
+        raise ValueError("not an integer")
+    return v
+
+
+def _age(v):
+    if isinstance(v, str) and v.lower() == "adult":
+        return "adult"
+    return _integral(v)
+
+
+def _sex(v):
+    return v.upper() if isinstance(v, str) else v
+
+
+def _scalar_type(f: _F):
+    """The pydantic type of one edge-unit value of field ``f``."""
     if f.kind == "bool":
-        if not isinstance(v, bool):
-            raise bad
-        return v
-    if f.kind == "str":
-        if not isinstance(v, str) or not v.strip():
-            raise bad
-        if f.choices and v not in f.choices:
-            up = v.upper() if f.attr == "sex" else v
-            if up not in f.choices:
-                raise bad
-            v = up
-        return v
-    if f.kind == "path":
-        if not isinstance(v, str) or not v:
-            raise bad
-        p = (base / v).resolve() if not Path(v).is_absolute() else Path(v)
-        if not p.is_file():
-            raise SpecError(f"{where}: {name} = {v!r}: no such file ({p}); fix the path (relative "
-                            "paths are relative to the spec file)")
-        return str(p)
+        return StrictBool
+    if f.kind in ("str", "path", "paths"):
+        if f.choices:
+            return Annotated[Literal[f.choices], BeforeValidator(_sex)] if f.attr == "sex" \
+                else Literal[f.choices]
+        return Annotated[StrictStr, StringConstraints(strip_whitespace=False, min_length=1),
+                         AfterValidator(_non_blank)]
     if f.kind == "age":
-        if isinstance(v, str) and v.lower() == "adult":
-            return "adult"
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or v != int(v) or not 10 <= v <= 18:
-            raise bad
-        return int(v)
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise bad
-    if f.kind == "int" and v != int(v):
-        raise bad
-    if (f.lo is not None and v < f.lo) or (f.hi is not None and v > f.hi):
-        raise bad
+        return Annotated[Union[Literal["adult"], Annotated[int, Field(ge=10, le=18)]],
+                         BeforeValidator(_age)]
+    lim = {k: v for k, v in (("ge", f.lo), ("le", f.hi)) if v is not None}
     if f.kind == "int":
-        return int(v)
-    return float(v) / f.factor
+        return Annotated[int, BeforeValidator(_integral), Field(**lim)]
+    return Annotated[float, BeforeValidator(_no_bool_or_str), Field(allow_inf_nan=False, **lim)]
 
 
-def _value(f: _F, v, name: str, where: str, base: Path):
+def _non_blank(v: str) -> str:
+    if not v.strip():
+        raise ValueError("blank")
+    return v
+
+
+class _RangeToml(BaseModel):
+    """A range table ``{min = .., max = .., n = ..}`` (its bounds are checked as the field)."""
+
+    model_config = ConfigDict(extra="forbid")
+    min: Any
+    max: Any
+    n: Annotated[int, BeforeValidator(_integral), Field(ge=1)] | None = None
+
+
+def _field_type(f: _F):
+    t = _scalar_type(f)
     if f.kind == "paths":
-        if isinstance(v, str):
-            v = [v]
-        if not isinstance(v, list):
-            raise SpecError(f"{where}: {name} must be a list of file paths")
-        return tuple(_scalar(dataclasses.replace(f, kind="path"), x, name, where, base) for x in v)
+        return Union[t, Annotated[list[t], Field(min_length=0)]]
     if not f.axis:
-        if isinstance(v, (list, dict)):
-            raise SpecError(f"{where}: {name} takes one value, not a list or range; give "
-                            f"{_range_hint(f)}")
-        return _scalar(f, v, name, where, base)
+        return t
+    if f.kind in ("float", "int", "age"):
+        return Union[t, Annotated[list[t], Field(min_length=1)], _RangeToml]
+    return Union[t, Annotated[list[t], Field(min_length=1)]]
+
+
+_MODELS: dict = {}
+
+
+def _model(fields: tuple):
+    """The pydantic model of a section (cached per field table)."""
+    key = id(fields)
+    if key not in _MODELS:
+        _MODELS[key] = create_model(
+            "Section_" + "_".join(f.key for f in fields[:2]),
+            __config__=ConfigDict(extra="forbid"),
+            **{f.key: (Optional[_field_type(f)], None) for f in fields})
+    return _MODELS[key]
+
+
+def _explain(f: _F, v, name: str, where: str) -> SpecError:
+    """The one-line error for a value of ``f`` that failed the schema: the offending element
+    (list member, range bound) and what is allowed."""
+    ok = TypeAdapter(_scalar_type(f))
+
+    def fails(x) -> bool:
+        try:
+            ok.validate_python(x)
+        except ValidationError:
+            return True
+        return False
+
+    hint = _range_hint(f)
+    if f.kind == "paths":
+        if not isinstance(v, (str, list)):
+            return SpecError(f"{where}: {name} must be a list of file paths")
+        v = [v] if isinstance(v, str) else v
+        bad = next((x for x in v if fails(x)), v)
+        return SpecError(f"{where}: {name} = {bad!r} is not valid; use {_range_hint(dataclasses.replace(f, kind='path'))}")
+    if isinstance(v, (list, dict)) and not f.axis:
+        return SpecError(f"{where}: {name} takes one value, not a list or range; give {hint}")
     if isinstance(v, dict):
         if f.kind not in ("float", "int", "age"):
-            raise SpecError(f"{where}: {name} cannot be a range; give a list of values")
-        extra = set(v) - {"min", "max", "n"}
-        if extra or not {"min", "max"} <= set(v):
-            raise SpecError(f"{where}: {name} range must be {{min = .., max = .., n = ..}} "
-                            f"(n optional for random sampling); got keys {sorted(v)}")
-        g = dataclasses.replace(f, kind="float" if f.kind == "float" else "int")
-        lo = _scalar(g, v["min"], f"{name}.min", where, base)
-        hi = _scalar(g, v["max"], f"{name}.max", where, base)
+            return SpecError(f"{where}: {name} cannot be a range; give a list of values")
+        if set(v) - {"min", "max", "n"} or not {"min", "max"} <= set(v):
+            return SpecError(f"{where}: {name} range must be {{min = .., max = .., n = ..}} "
+                             f"(n optional for random sampling); got keys {sorted(v)}")
+        # the bounds were checked before the model (_check_range_bounds): n is what is left
+        return SpecError(f"{where}: {name}.n = {v.get('n')!r} must be an integer >= 1")
+    if isinstance(v, list):
+        if not v:
+            return SpecError(f"{where}: {name} is an empty list; give at least one value")
+        v = next((x for x in v if fails(x)), v[0])
+    return SpecError(f"{where}: {name} = {v!r} is not valid; use {hint}")
+
+
+def _check_range_bounds(f: _F, v: dict, name: str, where: str) -> None:
+    g = dataclasses.replace(f, kind="float" if f.kind == "float" else "int")
+    ta = TypeAdapter(_scalar_type(g))
+    for b in ("min", "max"):
+        try:
+            ta.validate_python(v[b])
+        except ValidationError:
+            raise SpecError(f"{where}: {name}.{b} = {v[b]!r} is not valid; use "
+                            f"{_range_hint(g)}") from None
+
+
+def _path(v: str, name: str, where: str, base: Path) -> str:
+    p = (base / v).resolve() if not Path(v).is_absolute() else Path(v)
+    if not p.is_file():
+        raise SpecError(f"{where}: {name} = {v!r}: no such file ({p}); fix the path (relative "
+                        "paths are relative to the spec file)")
+    return str(p)
+
+
+def _si(f: _F, v, name: str, where: str, base: Path):
+    """A value that passed the schema -> its SI attribute value (tuples for axes, Range for a
+    range table, absolute paths)."""
+    if f.kind == "paths":
+        return tuple(_path(x, name, where, base) for x in ([v] if isinstance(v, str) else v))
+    if f.kind == "path":
+        return _path(v, name, where, base)
+
+    def one(x):
+        return float(x) / f.factor if f.kind == "float" else int(x) if f.kind == "int" else x
+
+    if not f.axis:
+        return one(v)
+    if isinstance(v, _RangeToml):
+        lo, hi = one(v.min), one(v.max)
         if hi < lo:
             raise SpecError(f"{where}: {name} range has max < min; swap them")
-        n = v.get("n")
-        if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
-            raise SpecError(f"{where}: {name}.n = {n!r} must be an integer >= 1")
-        return Range(float(lo), float(hi), n)
-    vals = v if isinstance(v, list) else [v]
-    if not vals:
-        raise SpecError(f"{where}: {name} is an empty list; give at least one value")
-    out = tuple(_scalar(f, x, name, where, base) for x in vals)
+        return Range(float(lo), float(hi), v.n)
+    out = tuple(one(x) for x in (v if isinstance(v, list) else [v]))
     if len(set(out)) != len(out):
         raise SpecError(f"{where}: {name} lists a value twice; remove the duplicate")
     return out
 
 
 def _section(doc: Any, fields: tuple, cls, name: str, where: str, base: Path):
+    """A TOML section checked against its pydantic model, as ``cls`` (SI) or SpecError."""
     if doc is None:
         return None
     if not isinstance(doc, dict):
         raise SpecError(f"{where}: [{name}] must be a table")
     known = {f.key: f for f in fields}
+    pre = name + "." if name else ""
     for k in doc:
         if k not in known:
             near = [f.key for f in fields if f.key.split("_")[0] == str(k).split("_")[0]]
-            raise SpecError(f"{where}: unknown key {name + '.' if name else ''}{k}; "
+            raise SpecError(f"{where}: unknown key {pre}{k}; "
                             + (f"did you mean {near[0]}? " if near else "")
                             + f"known keys: {', '.join(known)}")
-    kw = {}
-    for k, v in doc.items():
-        f = known[k]
-        kw[f.attr] = _value(f, v, f"{name + '.' if name else ''}{k}", where, base)
+    for k, v in doc.items():            # range bounds first: a range's own message names them
+        if isinstance(v, dict) and known[k].axis and known[k].kind in ("float", "int", "age") \
+                and {"min", "max"} <= set(v) and not set(v) - {"min", "max", "n"}:
+            _check_range_bounds(known[k], v, pre + k, where)
+    try:
+        got = _model(fields).model_validate(doc)
+    except ValidationError as e:
+        k = str(e.errors()[0]["loc"][0])
+        raise _explain(known[k], doc[k], pre + k, where) from None
+    kw = {known[k].attr: _si(known[k], getattr(got, k), pre + k, where, base)
+          for k in doc}
     return cls(**kw)
 
 
@@ -474,12 +576,15 @@ def _prescription(v: str, base: Path, where: str) -> str:
 
     if v in PRESETS:
         return v
+    if Path(v).suffix.lower() not in (".json", ".toml"):
+        raise SpecError(f"{where}: design.prescription = {v!r} is neither a preset "
+                        f"({', '.join(PRESETS)}) nor a .json / .toml prescription file")
     p = Path(v) if Path(v).is_absolute() else (base / v).resolve()
     try:
         load_prescription(p)
     except BraceDesignError as e:
-        raise SpecError(f"{where}: design.prescription = {v!r}: {e} (presets: "
-                        f"{', '.join(PRESETS)}; relative files are relative to the spec)") from None
+        raise SpecError(f"{where}: design.prescription = {v!r}: {e} (relative files are "
+                        "relative to the spec)") from None
     return str(p)
 
 
@@ -526,7 +631,7 @@ def check_spec(spec: SweepSpec, where: str = "spec") -> None:
 
 
 # ------------------------------------------------------------------------------------------------
-# writing TOML (tomllib only reads)
+# writing TOML (tomllib only reads; tomli_w writes)
 # ------------------------------------------------------------------------------------------------
 
 
@@ -574,45 +679,10 @@ def _to_dict(spec: SweepSpec) -> dict:
     return doc
 
 
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        r = repr(v)
-        return r if ("." in r or "e" in r or "n" in r) else r + ".0"
-    if isinstance(v, str):
-        return json.dumps(v)  # a JSON string is a valid TOML basic string
-    if isinstance(v, list):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
-    raise TypeError(f"cannot write {type(v).__name__} to TOML")
-
-
 def dumps_toml(doc: dict, header: str = "") -> str:
-    """Minimal TOML writer for spec-shaped dicts: scalars, lists, inline range tables, and nested
-    tables of those (enough for :meth:`SweepSpec.to_toml`)."""
-    lines = [f"# {header}"] if header else []
-
-    def table(d: dict, path: str):
-        simple = {k: v for k, v in d.items() if not (isinstance(v, dict) and not _is_range(v))}
-        sub = {k: v for k, v in d.items() if k not in simple}
-        if path and (simple or not sub):
-            lines.append("")
-            lines.append(f"[{path}]")
-        for k, v in simple.items():
-            lines.append(f"{k} = {_toml_value(v)}")
-        for k, v in sub.items():
-            table(v, f"{path}.{k}" if path else k)
-
-    table(doc, "")
-    return "\n".join(lines) + "\n"
-
-
-def _is_range(d: dict) -> bool:
-    return set(d) <= {"min", "max", "n"} and {"min", "max"} <= set(d)
+    """A spec-shaped dict as TOML text (``tomli_w``; a range table is written as its own
+    ``[section.key]`` table, which reads back as the same dict), after a ``# header`` line."""
+    return (f"# {header}\n" if header else "") + tomli_w.dumps(doc)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -754,46 +824,32 @@ _FILE_SHA: dict = {}
 
 
 def file_sha256(path: str) -> str:
+    """``io.sha256_file``, remembered per (path, size, mtime): a spec names a scan once per case."""
     st = Path(path).stat()
     key = (path, st.st_size, st.st_mtime_ns)
     if key not in _FILE_SHA:
-        _FILE_SHA[key] = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+        _FILE_SHA[key] = sha256_file(path)
     return _FILE_SHA[key]
 
 
-_RECORDED_SCAN: dict = {}
-
-
 def recorded_scan(rings_path: str) -> tuple[str | None, str]:
-    """The scan a rings.json was fitted to, found as ``brace-design optimise`` finds it (the path
-    recorded in its ``source``, then that file name beside the rings.json) and only if unchanged
-    (same sha256) and placeable (``T_scan_patient`` recorded). Returns (absolute path, "") or
-    (None, why not in one line)."""
-    key = (rings_path, file_sha256(rings_path))
-    if key not in _RECORDED_SCAN:          # the parsed source; the scan itself is checked each time
-        try:
-            src = json.loads(Path(rings_path).read_text()).get("data", {}).get("source") or {}
-        except (OSError, ValueError, AttributeError):
-            src = None
-        _RECORDED_SCAN[key] = src
-    return _find_recorded_scan(Path(rings_path), _RECORDED_SCAN[key])
-
-
-def _find_recorded_scan(rings_path: Path, src) -> tuple[str | None, str]:
-    name = rings_path.name
-    if src is None:
+    """The scan a rings.json was fitted to, found as ``brace-design optimise`` finds it
+    (``io.resolve_named_scan``: the recorded path, then beside the rings.json, only if unchanged)
+    and placeable (``T_scan_patient`` recorded). Returns (absolute path, "") or (None, why not
+    in one line)."""
+    name = Path(rings_path).name
+    try:
+        src = json.loads(Path(rings_path).read_text()).get("data", {}).get("source") or {}
+    except (OSError, ValueError, AttributeError):
         return None, f"{name} cannot be read as a rings.json"
-    rec = src.get("file") if isinstance(src, dict) else None
-    if not rec or not src.get("sha256") or "T_scan_patient" not in src:
-        return None, f"{name} records no scan file (rings entered by hand or not fitted by brace-design fit)"
-    cands = [Path(rec), rings_path.parent / rec, rings_path.parent / Path(rec).name]
-    found = [c for c in cands if c.is_file()]
-    if not found:
-        return None, f"the scan {rec} recorded in {name} was not found (looked as given and beside it)"
-    for c in found:
-        if file_sha256(str(c)) == src["sha256"]:
-            return str(c.resolve()), ""
-    return None, f"the scan {found[0]} has changed since {name} was fitted (sha256 differs)"
+    if not isinstance(src, dict):
+        return None, f"{name} cannot be read as a rings.json"
+    found = resolve_named_scan(rings_path, src)
+    if found.path is None:
+        return None, found.how
+    if "T_scan_patient" not in src:
+        return None, f"{name} records no scan placement (T_scan_patient); re-fit it with brace-design fit"
+    return str(found.path), ""
 
 
 def synthetic_stature(age, sex: str, stature_m, percentile) -> tuple[float, float]:
