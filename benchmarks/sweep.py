@@ -49,7 +49,7 @@ batch_size = 2
 """
 
 VOLATILE = {"rings_cached", "time_scan_s", "time_fit_s", "time_torso_s", "time_optimise_s",
-            "time_total_s",
+            "time_total_s", "time_cpu_s",
             "worker", "finished_utc", "run_id", "batch"}
 
 
@@ -78,8 +78,9 @@ def main() -> None:
         per_case = [r["time_total_s"] for r in rows]
         prep = [r["time_scan_s"] + r["time_fit_s"] + r["time_torso_s"] for r in rows]
         search = [r["time_optimise_s"] for r in rows]
+        cpu = [r["time_cpu_s"] for r in rows]
         res[name] = dict(wall=wall, summary=s, rows=rows, per_case=per_case, prep=prep,
-                         search=search, load=(la, os.getloadavg()[0]))
+                         search=search, cpu=cpu, load=(la, os.getloadavg()[0]))
         print(f"{name}: {wall:.1f} s for {s.n_run} cases ({s.n_ok} ok)", flush=True)
 
     def stable(rows):
@@ -97,10 +98,12 @@ def main() -> None:
         f"sweep: {a.cases} synthetic 15 y girls (stature P10-P90), L16-50-150, task scale 0.3, "
         f"budget {a.budget:g}, no polish, seed 0; {a.workers} workers for local / dask; wall "
         "time includes pool / cluster start-up; per-case medians: total = prep (scan + fit + "
-        "trunk field) + search",
+        "trunk field) + search; CPU s = the case's CPU time (its thread), which other load "
+        "inflates far less than wall time",
         "",
         f"{'executor':38s} {'wall s':>7s} {'cases/h':>8s} {'vs serial':>9s} "
-        f"{'s/case':>7s} {'prep s':>7s} {'search s':>8s} {'load 1m':>11s} {'ok':>3s}",
+        f"{'s/case':>7s} {'prep s':>7s} {'search s':>8s} {'CPU s':>6s} {'load 1m':>11s} "
+        f"{'ok':>3s}",
     ]
     labels = {"serial": "serial (one process)",
               "local": f"local ProcessPool, {a.workers} processes",
@@ -111,7 +114,7 @@ def main() -> None:
         med = statistics.median
         lines.append(f"{labels[name]:38s} {r['wall']:7.1f} {3600 * n / r['wall']:8.0f} "
                      f"{base / r['wall']:8.2f}x {med(r['per_case']):7.1f} {med(r['prep']):7.1f} "
-                     f"{med(r['search']):8.1f} {r['load'][0]:5.1f}>{r['load'][1]:<5.1f} "
+                     f"{med(r['search']):8.1f} {med(r['cpu']):6.1f} {r['load'][0]:5.1f}>{r['load'][1]:<5.1f} "
                      f"{r['summary'].n_ok:3d}")
     lines.append("")
     lines.append(f"rows identical across the three executors (apart from timings): {same}")

@@ -26,7 +26,7 @@ _STR = {"case_id", "patient", "patient_kind", "patient_file", "patient_file_sha2
 _INT = {"case_index", "seed", "batch"}
 _BOOL = {"adult", "shared_mid", "symmetric", "polish", "baseline", "suggest_actuators",
          "rings_cached"}
-_TAIL = ("rings_cached", "time_scan_s", "time_fit_s", "time_torso_s", "time_optimise_s", "time_total_s", "worker",
+_TAIL = ("rings_cached", "time_scan_s", "time_fit_s", "time_torso_s", "time_optimise_s", "time_total_s", "time_cpu_s", "worker",
          "finished_utc", "brace_design_version", "run_id", "batch")
 
 

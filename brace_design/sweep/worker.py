@@ -205,12 +205,13 @@ def run_case(case, save_design: bool = False) -> dict:
 
     Row: ``case_id``, ``case_index``, the case's input columns (SI), ``status`` (ok / failed /
     error), ``error`` (one line, None when ok), ``error_type``, ring geometry
-    ``rings.<level>.{z_m, a_m, b_m}`` (patient frame, inner ellipse), the design's metrics (the
+    ``rings.<level>.{z_m, a_m, b_m}`` (patient frame, inner ellipse; the design's rings, which
+    the wider search moves), the design's metrics (the
     ``BraceDesign.metrics`` names: ``lower.scale``, ``baseline.upper.gci``, ``ratio.lower.scale``
     ..., all float), ``min_scale`` (the smaller module scale), timings (s), ``worker``,
-    ``finished_utc`` and ``brace_design_version``.
+    ``finished_utc`` and ``brace_design_version``; ``time_cpu_s`` is the case's CPU time (s).
     """
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     timings: dict = {}
     row = {"case_id": case.case_id, "case_index": case.index, **case.inputs}
     design_json = None
@@ -250,6 +251,9 @@ def run_case(case, save_design: bool = False) -> dict:
     for k in ("time_scan_s", "time_fit_s", "time_torso_s", "time_optimise_s"):
         row[k] = float(timings.get(k, math.nan))
     row["time_total_s"] = time.perf_counter() - t0
+    # CPU seconds of the thread that ran the case (its search and BLAS run in it): the
+    # cost of a case, much less inflated by other load on the machine than its wall time
+    row["time_cpu_s"] = time.thread_time() - c0
     row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
     row["finished_utc"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
     row["brace_design_version"] = package_version()
@@ -262,7 +266,8 @@ def error_result(case, exc: BaseException) -> dict:
            "error": f"{type(exc).__name__}: {_one_line(exc)} (the worker running this case died "
                     "or was lost; rerun with --resume --retry-failed)",
            "error_type": type(exc).__name__}
-    for k in ("time_scan_s", "time_fit_s", "time_torso_s", "time_optimise_s", "time_total_s"):
+    for k in ("time_scan_s", "time_fit_s", "time_torso_s", "time_optimise_s", "time_total_s",
+              "time_cpu_s"):
         row[k] = math.nan
     row.update(worker="", finished_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
                brace_design_version=package_version())

@@ -37,7 +37,7 @@ batch_size = 3
 
 #: columns that legitimately differ between runs of the same case
 VOLATILE = {"rings_cached", "time_scan_s", "time_fit_s", "time_torso_s", "time_optimise_s",
-            "time_total_s",
+            "time_total_s", "time_cpu_s",
             "worker", "finished_utc", "run_id", "batch"}
 
 
