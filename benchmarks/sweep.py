@@ -99,11 +99,12 @@ def main() -> None:
         f"budget {a.budget:g}, no polish, seed 0; {a.workers} workers for local / dask; wall "
         "time includes pool / cluster start-up; per-case medians: total = prep (scan + fit + "
         "trunk field) + search; CPU s = the case's CPU time (its thread), which other load "
-        "inflates far less than wall time",
+        "inflates far less than wall time; core use = the cases' CPU s / (wall s x workers), "
+        "the share of its cores an executor got (other load on a shared machine lowers it)",
         "",
         f"{'executor':38s} {'wall s':>7s} {'cases/h':>8s} {'vs serial':>9s} "
         f"{'s/case':>7s} {'prep s':>7s} {'search s':>8s} {'CPU s':>6s} {'load 1m':>11s} "
-        f"{'ok':>3s}",
+        f"{'core use':>8s} {'ok':>3s}",
     ]
     labels = {"serial": "serial (one process)",
               "local": f"local ProcessPool, {a.workers} processes",
@@ -112,10 +113,13 @@ def main() -> None:
         r = res[name]
         n = len(r["rows"])
         med = statistics.median
+        # the share of the executor's cores its cases actually got: CPU seconds of all cases
+        # over wall x workers (~0.9 on an idle machine; other load on a shared one lowers it)
+        use = sum(r["cpu"]) / (r["wall"] * (1 if name == "serial" else a.workers))
         lines.append(f"{labels[name]:38s} {r['wall']:7.1f} {3600 * n / r['wall']:8.0f} "
                      f"{base / r['wall']:8.2f}x {med(r['per_case']):7.1f} {med(r['prep']):7.1f} "
                      f"{med(r['search']):8.1f} {med(r['cpu']):6.1f} {r['load'][0]:5.1f}>{r['load'][1]:<5.1f} "
-                     f"{r['summary'].n_ok:3d}")
+                     f"{use:8.2f} {r['summary'].n_ok:3d}")
     lines.append("")
     lines.append(f"rows identical across the three executors (apart from timings): {same}")
     scales = ", ".join(f"{r['min_scale']:.3f}" for r in res["serial"]["rows"] if r["min_scale"]
