@@ -28,17 +28,6 @@ ROOT = Path(__file__).resolve().parents[2]
 #: a second actuator too long for the rings, besides the shared fixture's "too-long"
 TOO_LONG_B = ("[actuator.too-long-b]\nclosed_length = 0.6\nstroke = 0.05\nmax_force = 200.0\n"
               "no_load_speed = 0.008\n")
-[actuator.too-long]   # 500 / 600 mm closed: cannot span rings ~0.13 m apart
-closed_length = 0.5
-stroke = 0.05
-max_force = 200.0
-no_load_speed = 0.008
-[actuator.too-long-b]
-closed_length = 0.6
-stroke = 0.05
-max_force = 200.0
-no_load_speed = 0.008
-"""
 
 SPEC = """
 name = "distributed"
