@@ -451,14 +451,24 @@ def write_summary(out: Path, table, opts: PopulationOptions, summary=None) -> Pa
     imgs = _plots(rows, shares, binding) if rows else {}
     bands = [b for b in ("10-12", "13-15", "16-18", "adult", "scan")
              if any(b in d for d in shares.values())]
-    ranked = sorted(shares, key=lambda lab: -shares[lab]["all"][0] / shares[lab]["all"][1])
+    reach = {lab: float(np.nanmedian([r["reach_min"] if r.get("reach_min") is not None else
+                                      np.nan for r in rows if design_label(r) == lab] or [np.nan]))
+             for lab in shares}
+    # share met first; among equal shares (often all 0 at a small budget) the median worst reach
+    ranked = sorted(shares, key=lambda lab: (-shares[lab]["all"][0] / shares[lab]["all"][1],
+                                             -np.nan_to_num(reach[lab], nan=-1.0)))
     parts = [f"<h1>Population study ({len({r['patient_index'] for r in rows})} patients, "
              f"{len(rows)} cases)</h1>"]
     if ranked:
         top = ranked[0]
         m, n = shares[top]["all"]
-        parts.append(f"<p class='answer'><b>Fits the most patients:</b> {html.escape(top)}: "
-                     f"prescription met for {_pct(m, n)} of the patients.</p>")
+        if m:
+            parts.append(f"<p class='answer'><b>Fits the most patients:</b> {html.escape(top)}: "
+                         f"prescription met for {_pct(m, n)} of the patients.</p>")
+        else:
+            parts.append(f"<p class='answer'><b>No design meets the prescription for any "
+                         f"patient.</b> Closest: {html.escape(top)} (median worst per-axis reach "
+                         f"{_f(reach[top], '.2f')} of the prescribed amplitude).</p>")
     st = {"ok": 0, "failed": 0, "error": 0}
     for r in rows:
         st[r["status"] if r["status"] in st else "error"] += 1
@@ -467,9 +477,11 @@ def write_summary(out: Path, table, opts: PopulationOptions, summary=None) -> Pa
                  + (f"; wall time {summary.wall_s:.0f} s" if summary is not None else "")
                  + "</p>")
     parts.append("<h2>Share of patients whose prescription is met</h2>")
-    parts.append(_table(["design (actuator, mounts, prescription)", *bands, "all"],
+    parts.append(_table(["design (actuator, mounts, prescription)", *bands, "all",
+                         "median worst axis reach"],
                         [[lab, *(_pct(*shares[lab][b]) if b in shares[lab] else "-"
-                                 for b in bands), _pct(*shares[lab]["all"])] for lab in ranked]))
+                                 for b in bands), _pct(*shares[lab]["all"]),
+                          _f(reach[lab], ".2f")] for lab in ranked]))
     for key, title in (("share", "Share met by age band"),
                        ("reach", "Per-axis reach (ok cases; 1 = the prescribed amplitude)"),
                        ("binding", "Binding constraints")):

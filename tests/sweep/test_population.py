@@ -55,7 +55,9 @@ def test_population_end_to_end(population):
                  for a in ("x", "y", "z", "rx", "ry", "rz")]
         assert row["reach_min"] == min(reach)
     page = (out / "summary.html").read_text()
-    assert "Fits the most patients:</b> L16-50-150, shared mounts, default" in page
+    met = [r["met"] for r in t]
+    assert (("Fits the most patients:</b> L16-50-150, shared mounts, default" in page) == any(met)
+            and ("No design meets the prescription" in page) == (not any(met)))
     assert page.count("<img src='data:image/png;base64,") == 3 and "Best design per patient" in page
 
 
@@ -94,3 +96,25 @@ def test_summary_counting_by_hand():
     best = best_per_patient(rows)
     assert [b["actuator"] for b in best] == ["A", "B"]   # met first; then the worst axis reach
     assert binding_counts(rows) == {"lower": {"stroke": 3}, "upper": {"torso": 4, "stroke": 4}}
+
+
+def test_summary_without_any_met_names_the_closest_design(tmp_path):
+    import pyarrow as pa
+
+    from brace_design.population import write_summary
+
+    def row(i, act, reach):
+        r = {"patient_index": i, "patient": f"p{i}", "actuator": act, "actuator_upper": act,
+             "mounts": "shared", "prescription": "default", "age_band": "13-15", "age_y": 14.0,
+             "adult": False, "sex": "F", "stature_m": 1.55, "drawn_stature_percentile": 40.0,
+             "bmi_percentile": 50.0, "girth_scale": 1.0, "lateral_shift_m": 0.0,
+             "axial_rotation_rad": 0.0, "met": False, "status": "ok", "error": None,
+             "reach_min": reach, "min_scale": reach, "lower.binding": "stroke",
+             "upper.binding": "torso"}
+        r.update({f"{m}.reach_axis.{a}": reach for m in ("lower", "upper")
+                  for a in ("x", "y", "z", "rx", "ry", "rz")})
+        return r
+    rows = [row(0, "A", 0.2), row(0, "B", 0.6), row(1, "A", 0.4), row(1, "B", 0.5)]
+    page = write_summary(tmp_path, pa.Table.from_pylist(rows), PopulationOptions(n=2)).read_text()
+    assert "No design meets the prescription" in page
+    assert "Closest: B, shared mounts, default (median worst per-axis reach 0.55" in page
