@@ -398,20 +398,27 @@ def _plots(rows: list[dict], shares: dict, binding: dict) -> dict:
     imgs["share"] = _png(fig)
 
     ok = [r for r in rows if r.get("status") == "ok"]
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), sharey=True)
     for ax, m in zip(axes, ("lower", "upper")):
         for k, lab in enumerate(labels):
+            col = colours[k % len(colours)]
             data = [[r[f"{m}.reach_axis.{a}"] for r in ok if design_label(r) == lab
                      and r.get(f"{m}.reach_axis.{a}") is not None] for a in REACH_AXES]
             pos = np.arange(len(REACH_AXES)) + (k - (len(labels) - 1) / 2) * w
             if any(data):
                 ax.boxplot([d if d else [np.nan] for d in data], positions=pos, widths=w * 0.9,
-                           manage_ticks=False, patch_artist=False)
+                           manage_ticks=False, patch_artist=True,
+                           boxprops={"facecolor": col, "alpha": 0.6},
+                           medianprops={"color": "black"})
         ax.set_xticks(np.arange(len(REACH_AXES)), REACH_AXES)
         ax.axhline(1.0, color="grey", lw=0.8, ls="--")
         ax.set_title(f"{m} module: reach per axis")
         ax.set_xlabel("axis (x, y, z translation; rx, ry, rz rotation)")
     axes[0].set_ylabel("fraction of the prescribed amplitude")
+    from matplotlib.patches import Patch
+    axes[1].legend(handles=[Patch(color=colours[k % len(colours)], alpha=0.6, label=lab)
+                            for k, lab in enumerate(labels)], fontsize=7)
     imgs["reach"] = _png(fig)
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.2))
