@@ -22,13 +22,20 @@ PARENT = textwrap.dedent("""
     import multiprocessing, os, time
     from concurrent.futures import ProcessPoolExecutor
     from brace_design.sweep.runner import _init_local_worker
+
+    def pid_after(dt):
+        time.sleep(dt)
+        return os.getpid()
+
     if __name__ == "__main__":
         ex = ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn"),
                                  initializer=_init_local_worker, initargs=(os.getpid(),))
+        # a task runs only after its worker's initializer: wait until both workers have run one
+        # (on a loaded machine importing the sweep package in a fresh worker takes seconds)
+        seen, t0 = set(), time.time()
+        while len(seen) < 2 and time.time() - t0 < 120:
+            seen |= {f.result() for f in [ex.submit(pid_after, 0.2) for _ in range(4)]}
         futs = [ex.submit(time.sleep, 120) for _ in range(2)]
-        while len(ex._processes) < 2:
-            time.sleep(0.05)
-        time.sleep(1.0)  # let the initializers run
         print(" ".join(str(p) for p in ex._processes), flush=True)
         time.sleep(120)
 """)
