@@ -8,7 +8,6 @@ explicitly (``--scan``, ``--kit``, ``--simlog``) must load.
 
 from __future__ import annotations
 
-import hashlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import BraceDesignError
+from ..io import read_model, resolve_named_scan, sha256_file
 from ..model import BraceDesign
 from .scene import KitMesh, ScanGeometry
 
@@ -59,28 +59,12 @@ def scan_to_patient(points: np.ndarray, T: np.ndarray) -> np.ndarray:
     return P @ Ti[:3, :3].T + Ti[:3, 3]
 
 
-def _find_relative(name: str, anchors: list[Path]) -> Path | None:
-    p = Path(name)
-    if p.is_absolute():
-        return p if p.is_file() else None
-    tried = [Path.cwd()]
-    for a in anchors:
-        a = a.resolve()
-        tried += [a, *a.parents]
-    for base in tried:
-        if (base / p).is_file():
-            return base / p
-    return None
-
-
 def resolve_inputs(path: str | Path, *, scan: str | Path | None = None, kit: str | Path | None = None,
                    simlog: str | Path | None = None) -> ViewerInputs:
     """``path`` is a ``brace-design run`` folder (``2_design/design.json``, optional
     ``1_rings/rings.json``, ``3_kit/kit.json``, ``4_sim/simlog.npz``), a folder holding a
     design.json (e.g. a kit), or a design.json; a ``simlog.npz`` beside a design.json (a
     ``replay`` folder) is played back. Explicit ``scan``/``kit``/``simlog`` win."""
-    from ..io import read_model
-
     path = Path(path)
     notes: list[str] = []
     if not path.exists():
@@ -102,11 +86,12 @@ def resolve_inputs(path: str | Path, *, scan: str | Path | None = None, kit: str
         run_dir = design_path.parent.parent        # RUN/2_design/design.json: still a run folder
     design = read_model(design_path, BraceDesign)
     source = dict(design.rings.source or {})
+    named_by = design_path                 # the file whose rings name the scan
     if run_dir is not None and "T_scan_patient" not in source and (run_dir / "1_rings" / "rings.json").is_file():
         from ..model import RingSet
-        source = dict(read_model(run_dir / "1_rings" / "rings.json", RingSet).source or {})
+        named_by = run_dir / "1_rings" / "rings.json"
+        source = dict(read_model(named_by, RingSet).source or {})
 
-    anchors = [design_path.parent] + ([run_dir] if run_dir is not None else [])
     scan_path = None
     if scan is not None:
         scan_path = Path(scan)
@@ -114,10 +99,11 @@ def resolve_inputs(path: str | Path, *, scan: str | Path | None = None, kit: str
             raise BraceDesignError(f"{scan_path}: no such scan file; give the scan the rings were "
                                    "fitted to (--scan)")
     elif source.get("file"):
-        scan_path = _find_relative(str(source["file"]), anchors)
+        # the one resolver optimise and sweep use: relative to the naming file, then by sha256
+        found = resolve_named_scan(named_by, source)
+        scan_path = found.path
         if scan_path is None:
-            notes.append(f"scan {source['file']} (recorded in the rings' source) not found; "
-                         "give it with --scan")
+            notes.append(f"{found.how}; give it with --scan")
     else:
         notes.append("the rings record no scan file (entered by hand?); no scan shown")
 
@@ -167,7 +153,7 @@ def load_scan(path: str | Path, source: dict, *, face_budget: int = SCAN_FACE_BU
                                "be placed; fit the rings with `brace-design fit` on this scan")
     notes = []
     sha = source.get("sha256")
-    digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    digest = sha256_file(path)
     if sha and digest != sha:
         notes.append(f"{path.name} differs from the scan the rings were fitted to (sha256); "
                      "it may not line up")
@@ -276,6 +262,6 @@ def load_run_checks(design_path: str | Path) -> tuple[tuple[dict, ...], list[str
     rel = f"{p.parent.name}/{p.name}"
     for st in doc.get("stages", []) or []:
         rec = (st.get("outputs") or {}).get(rel) if isinstance(st, dict) else None
-        if rec and rec != hashlib.sha256(p.read_bytes()).hexdigest():
+        if rec and rec != sha256_file(p):
             return (), [f"{f} describes another {rel} (sha256 differs); its checks are not shown"]
     return checks, []
