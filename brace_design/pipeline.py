@@ -32,12 +32,12 @@ from pathlib import Path
 from typing import Any
 
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from . import __version__, outdir
 from . import defaults as D
 from .errors import BraceDesignError
 from .io import atomic_write_text, claim_output_dir, dumps_json, sha256_file
+from .progress import search_progress
 from .report import render_report, write_report  # noqa: F401 - pipeline.render_report stays importable
 from .results import (MODULES, RUN_SCHEMA_VERSION, Check, DesignMetrics, Provenance, RingClearance,
                       StageRecord, read_run)
@@ -252,13 +252,7 @@ def run_pipeline(scan: str | Path, out: str | Path, options: PipelineOptions | N
         return ok
 
     def optimise(d: Path):
-        with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.fields[best]}"),
-                      TimeElapsedColumn(), console=console, transient=True) as prog:
-            task = prog.add_task("optimising anchors", total=None, best="")
-
-            def tick(step, done, total, best):
-                prog.update(task, description=step, completed=done, total=total,
-                            best="" if best != best else f"objective {best:.4f}")
+        with search_progress(console) as tick:      # counts and ETA of the search
             return run_optimise(out / _READS["optimise"], d, o.optimise(scan), progress=tick,
                                 note=console.print)
 

@@ -258,11 +258,65 @@ def _scales(v) -> tuple:
 class Fix(_Result):
     """An evaluated fix of a design short of its prescription: what was changed (user's words),
     whether it then met the prescription, and the verified scale: per module (lower, upper) for
-    another searched design, one number for lowered amplitudes of one module."""
+    another searched design, one number for lowered amplitudes of one module.
+
+    kind: ``"alternative"`` (another searched design: rings, actuators, mounts) or ``"lower
+    amplitudes"`` (the same design on a reduced prescription of ``module``); evaluated: how the
+    figure was obtained (e.g. "full search + dense verification")."""
 
     what: str = ""
     met: bool = False
     scale: tuple = ()
+    kind: str = ""
+    module: str = ""
+    evaluated: str = ""
+
+
+@dataclass(frozen=True)
+class RingHeight(_Result):
+    """One ring's height in the wider search, mm above the scan's lowest point (the frame of
+    ``scans.levels``): where ``fit`` put it, where the search chose it, and the anatomical window
+    it could move in (``window``: the window's landmarks in words)."""
+
+    level: str
+    fitted_mm: float
+    chosen_mm: float
+    window_lo_mm: float | None = None
+    window_hi_mm: float | None = None
+    window: str = ""
+
+    @property
+    def move_mm(self) -> float:
+        """Chosen minus fitted height (mm, + = higher)."""
+        return self.chosen_mm - self.fitted_mm
+
+
+@dataclass(frozen=True)
+class SearchedDesign(_Result):
+    """One design the wider search optimised in full: its rings (moves in words), actuators,
+    middle mounts (``shared`` / ``separate``), verified scale and worst 1/kappa per module
+    (lower, upper), the mount rules' verdict (``"ok"`` or the first broken rule), wall time (s)
+    and whether it is the design returned."""
+
+    rings: str
+    actuator_lower: str
+    actuator_upper: str
+    mounts: str
+    scale: tuple = ()
+    worst_inv_kappa: tuple = ()
+    mount_rules: str = ""
+    seconds: float | None = None
+    chosen: bool = False
+
+    @classmethod
+    def from_record(cls, rec: dict, chosen: bool) -> "SearchedDesign":
+        acts = list(rec.get("actuators") or ("", ""))
+        sec = rec.get("seconds")
+        return cls(rings=str(rec.get("rings", "")), actuator_lower=str(acts[0]),
+                   actuator_upper=str(acts[-1]), mounts=str(rec.get("mounts", "")),
+                   scale=_scales(rec.get("scale")), worst_inv_kappa=_scales(rec.get("worst_inv_kappa")),
+                   mount_rules=str(rec.get("mount_rules", "")),
+                   seconds=None if sec is None else float(sec), chosen=chosen)
 
 
 @dataclass(frozen=True)
@@ -279,7 +333,9 @@ class Provenance(_Result):
     and per-axis reach lines. From the wider search (``provenance["wide"]``): mounts (``shared``
     / ``separate``) and mounts_reason; mount_rules (``"ok"`` or the first broken rule);
     ring_moves_mm {level: chosen minus fitted height, mm}; fixes: the evaluated fixes
-    (:class:`Fix`). wide: whether the wider search made the design."""
+    (:class:`Fix`); ring_heights: fitted and chosen height and window per ring
+    (:class:`RingHeight`); searched: the designs optimised in full (:class:`SearchedDesign`);
+    search_time_s: the wider search's wall time. wide: whether the wider search made the design."""
 
     package: str = ""
     seed: int = 0
@@ -305,6 +361,9 @@ class Provenance(_Result):
     mount_rules: str = ""
     ring_moves_mm: dict = dataclasses.field(default_factory=dict)
     fixes: tuple[Fix, ...] = ()
+    ring_heights: tuple[RingHeight, ...] = ()
+    searched: tuple[SearchedDesign, ...] = ()
+    search_time_s: float | None = None
 
     @classmethod
     def from_design(cls, design) -> "Provenance":
@@ -338,8 +397,21 @@ class Provenance(_Result):
                 moves[lvl] = float(h) - float(fitted_h[lvl])
         metrics = design.metrics if isinstance(getattr(design, "metrics", None), dict) else {}
         fixes = tuple(Fix(what=str(f.get("what", "")), met=bool(f.get("met", False)),
-                          scale=_scales(f.get("scale")))
+                          scale=_scales(f.get("scale")), kind=str(f.get("kind", "")),
+                          module=str(f.get("module", "")), evaluated=str(f.get("evaluated", "")))
                       for f in wide.get("fixes") or ())
+        windows = (wide.get("candidates") or {}).get("windows_mm") or {}
+        heights = []
+        for lvl in LEVELS:
+            if lvl in chosen_h and lvl in fitted_h:
+                w = list(windows.get(lvl) or ())
+                heights.append(RingHeight(lvl, float(fitted_h[lvl]), float(chosen_h[lvl]),
+                                          float(w[0]) if len(w) > 1 else None,
+                                          float(w[1]) if len(w) > 1 else None,
+                                          str(w[2]) if len(w) > 2 else ""))
+        searched = tuple(SearchedDesign.from_record(r, r == chosen)
+                         for r in wide.get("searched") or () if isinstance(r, dict))
+        t_total = (wide.get("timing_s") or {}).get("total")
         return cls(package=str(p.get("package", "")), seed=int(design.seed),
                    objective=str(p.get("objective", "")), budget=num(p.get("budget")),
                    actuator_lower=design.lower.actuator.name,
@@ -356,7 +428,8 @@ class Provenance(_Result):
                    wide=bool(wide), mounts=str(chosen.get("mounts", "")),
                    mounts_reason=str(wide.get("mounts_reason", "")),
                    mount_rules=str(chosen.get("mount_rules", "")), ring_moves_mm=moves,
-                   fixes=fixes)
+                   fixes=fixes, ring_heights=tuple(heights), searched=searched,
+                   search_time_s=None if t_total is None else float(t_total))
 
     def suggestions(self, module: str) -> tuple:
         return getattr(self, "suggestions_" + module)

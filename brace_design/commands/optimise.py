@@ -15,12 +15,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Optional
 
-import numpy as np
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from .. import defaults as D
+from ..progress import search_progress
 from ..stages.options import MAX_BUDGET, OptimiseOptions
 from .fit import MID_WINDOW, PELVIC_WINDOW, UPPER_WINDOW, windows_mm
 
@@ -44,19 +43,13 @@ SEPARATE_MOUNTS = typer.Option(False, "--separate-mounts", help="Same as --mount
 
 
 def optimise(rings: Path, out: Path, opts: OptimiseOptions, quiet: bool = False):
-    """Run the stage with a progress bar and print the metrics table."""
+    """Run the stage with the search's progress (counts and ETA, :mod:`brace_design.progress`)
+    and print the metrics table."""
     from ..report.design import metrics_table
     from ..stages.optimise import run_optimise  # the optimiser: seconds of import
 
     console = Console(highlight=False)
-    with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.fields[best]}"),
-                  TimeElapsedColumn(), console=console, disable=quiet, transient=True) as prog:
-        task_id = prog.add_task("optimising anchors", total=None, best="")
-
-        def progress(stage, done, total, best):
-            prog.update(task_id, description=f"{stage}", completed=done, total=total,
-                        best="" if not np.isfinite(best) else f"objective {best:.4f}")
-
+    with search_progress(console, disable=quiet) as progress:
         design = run_optimise(rings, out, opts, progress=progress,
                               note=None if quiet else console.print,
                               show=None if quiet else lambda d: console.print(metrics_table(d)))

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..model import MODULE_NAMES
+from .search import search_section
 from .verdict import Verdict, actuator_label, check_field, verdict
 
 __all__ = ["Report", "build_report", "render_report", "CAPTIONS"]
@@ -392,12 +393,17 @@ def build_report(out: str | Path, doc: dict, *, design=None, torso: bool = True,
 
     sections = {
         "1_rings": lambda: _rings_table(out) + stage_figs("1_rings", grid=True),
-        "2_design": lambda: _design_table(design) + reach_html() + stage_figs("2_design"),
+        "2_design": lambda: (search_html() + "<h3>Design figures</h3>" + _design_table(design)
+                             + reach_html() + stage_figs("2_design")),
         "3_kit": lambda: stage_figs("3_kit") + _bom_table(out),
         "4_sim": lambda: _sim_tables(out, design) + stage_figs("4_sim", grid=True),
     }
-    titles = {"1_rings": "1. Rings fitted to the scan", "2_design": "2. Actuator placement",
+    titles = {"1_rings": "1. Rings fitted to the scan", "2_design": "2. Design search and actuator placement",
               "3_kit": "3. Printable kit", "4_sim": "4. Simulation (MuJoCo, DC-motor actuators)"}
+
+    def search_html() -> str:
+        body = search_section(design)
+        return f"<div id=search>{body}</div>" if body else ""
 
     def reach_html() -> str:
         if design is None:

@@ -13,29 +13,16 @@ import re
 from dataclasses import dataclass
 
 from ..model import MODULE_NAMES
+from ..results import Provenance
+from .words import actuator_label, best_fix, closest_alternative, fix_words, pct
 
 __all__ = ["Verdict", "verdict", "actuator_label", "check_field"]
-
-_L16 = re.compile(r"^L16-(\d+)-(\d+)$")
-
 
 def check_field(c, key: str, default=None):
     """A field of a check given as a dict (run.json) or as an object (typed check)."""
     if isinstance(c, dict):
         return c.get(key, default)
     return getattr(c, key, default)
-
-
-def actuator_label(name: str) -> str:
-    """A catalogue code in plain words: ``"L16-100-63"`` -> "the Actuonix L16 with 100 mm stroke
-    and 63:1 gearbox (L16-100-63)"; ``"seed000-210"`` -> "the seed brace's Actuonix 210:1 actuator
-    (seed000-210)"; other names unchanged."""
-    m = _L16.match(name)
-    if m:
-        return f"the Actuonix L16 with {m.group(1)} mm stroke and {m.group(2)}:1 gearbox ({name})"
-    if name.startswith("seed000-"):
-        return f"the seed brace's Actuonix {name.split('-', 1)[1]}:1 actuator ({name})"
-    return name
 
 
 @dataclass(frozen=True)
@@ -83,8 +70,53 @@ def _stroke_need(design, module: str):
     return None
 
 
+def _wide_prov(design) -> Provenance | None:
+    """The design's provenance when the wider search made it (and so evaluated its fixes)."""
+    if design is None:
+        return None
+    try:
+        prov = Provenance.from_design(design)
+    except (KeyError, TypeError, ValueError, AttributeError):
+        return None
+    return prov if prov.wide else None
+
+
+def _fix_phrase(f) -> str:
+    """An evaluated fix as a clause: "upper module: lower ..." -> "for the upper module, lower ..."."""
+    words = fix_words(f)
+    head = f"{f.module} module: "
+    if f.module and words.startswith(head):
+        words = f"for the {f.module} module, {words[len(head):]}"
+    return words
+
+
+def _evaluated_fix(prov: Provenance, m: str) -> tuple[str, str]:
+    """(short, full) fix of module ``m`` from the wider search's evaluated fixes: the smallest
+    one that met the prescription, else the statement that none did and the closest design."""
+    f = best_fix(prov, m)
+    if f is not None:
+        words = _fix_phrase(f)
+        return (f"{words}, which was evaluated to meet it",
+                f"{words} - evaluated: the design then meets the prescription (section 2 lists "
+                "every change evaluated)")
+    n = len(prov.fixes)
+    alt = closest_alternative(prov)
+    closest = (f"; the closest other design, {fix_words(alt)}, reaches {pct(alt.scale[0])} / "
+               f"{pct(alt.scale[1])} (lower / upper)" if alt is not None else "")
+    return (f"none of the {n} changes evaluated meets it for the {m} module; lower the prescribed "
+            "motion or choose an actuator outside the catalogue",
+            f"{m} module: none of the {n} changes evaluated (other ring heights, actuators, mounts, "
+            f"lower amplitudes) meets the prescription{closest}; lower the prescribed motion "
+            "further or add an actuator (--actuators-file) and run again")
+
+
 def _task_fix(design, m: str, detail: str) -> tuple[str, str]:
-    """(short fix for the sentence, full fix for the list) of a module missing its task space."""
+    """(short fix for the sentence, full fix for the list) of a module missing its task space:
+    from the wider search's evaluated fixes when it made the design, else from the fixed-ring
+    search's catalogue re-runs and diagnosis."""
+    prov = _wide_prov(design)
+    if prov is not None and prov.fixes:
+        return _evaluated_fix(prov, m)
     sug = _suggestions(design, m)
     if not sug:      # older run folders: the names are in the check's detail
         tail = detail.split("reach 100%:", 1)
@@ -191,7 +223,7 @@ def verdict(checks, stages=(), design=None) -> Verdict:
     known = {f"{m} module {k}" for m in MODULE_NAMES for k in ("task space", *_MODULE_PROBLEMS)}
     for c in bad:
         name = str(check_field(c, "name", ""))
-        if name in known:
+        if name in known or (name == "prescription" and reach):   # said by the task-space clause
             continue
         detail = str(check_field(c, "detail", ""))
         if name == "legs of the two modules":
@@ -199,6 +231,12 @@ def verdict(checks, stages=(), design=None) -> Verdict:
                     "re-run the optimisation (the two modules' legs must stay apart)")
         elif name == "ring clearance":
             p, f = "a ring sits closer to the trunk than asked", "re-fit the rings with more clearance"
+        elif name == "prescription":
+            prov = _wide_prov(design)
+            f = best_fix(prov) if prov is not None else None
+            p = "a prescribed mode is not reached in full"
+            f = (f"{_fix_phrase(f)}, which was evaluated to meet it" if f is not None
+                 else "see the reach table in section 2")
         elif name.startswith("simulat") or name.startswith("MuJoCo"):
             p, f = (f"in simulation the actuators do not follow the test motion ({detail})",
                     "use a faster actuator, or a slower correction")
