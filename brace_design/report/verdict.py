@@ -181,9 +181,17 @@ def verdict(checks, stages=(), design=None) -> Verdict:
     failed_stage = next((s for s in stages if not s.get("ok", True)), None)
     if failed_stage is not None and failed_stage.get("name") in ("fit", "optimise", "export"):
         err = str(failed_stage.get("error", "")).rstrip(".")
-        return Verdict("fail", f"Not printable: the {failed_stage['name']} step failed - {err}.",
-                       (f"the {failed_stage['name']} step failed",),
-                       ("fix the input the error names and run again",))
+        head = f"Not printable: the {failed_stage['name']} step failed - {err}."
+        problems, fixes = [f"the {failed_stage['name']} step failed"], ["fix the input the error names and run again"]
+        # a design was made (export failed): what it cannot do still matters to the next run
+        rest = [c for c in checks if not str(check_field(c, "name", "")).startswith("stage ")]
+        if failed_stage.get("name") == "export" and any(not check_field(c, "passed") for c in rest):
+            design_v = verdict(rest + [{"name": "printable parts", "passed": True}], (), design)
+            if design_v.problems:
+                head += " The design also falls short: " + "; ".join(design_v.problems) + "."
+                problems += design_v.problems
+                fixes += design_v.fixes
+        return Verdict("fail", head, tuple(problems), tuple(dict.fromkeys(fixes)))
     kit_checks = [c for c in checks if check_field(c, "name") in _KIT_CHECKS]
     kit_bad = [c for c in kit_checks if not bool(check_field(c, "passed"))]
     bad = [c for c in checks if not bool(check_field(c, "passed")) and c not in kit_bad]

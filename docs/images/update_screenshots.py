@@ -4,6 +4,8 @@ demo``) in headless Chromium (Playwright driving the system's Chromium):
     python docs/images/update_screenshots.py [RUN_DIR]
 
 writes report_first_screen.png (800 x 1000), report_torso.png (the report's Figure 1),
+report_search.png (what the wider search chose: ring moves, actuators, mounts, reach against the
+prescription; 800 px wide), report_fixes.png (the fixes it evaluated),
 viewer_browser.png (1400 x 1000, home), viewer_browser_out.png (after the first jump button,
 lower module then upper, that drives a leg out of stroke) and viewer_scene.png (the matplotlib
 snapshot) next to this file."""
@@ -61,6 +63,13 @@ def main(run: Path) -> None:
             page.goto((run / "report.html").resolve().as_uri())
             page.screenshot(path=str(HERE / "report_first_screen.png"))
             page.locator("figure").first.screenshot(path=str(HERE / "report_torso.png"))
+            if page.locator("#search").count():
+                clip = page.locator("#search").bounding_box()
+                end = page.locator("#reach-axes").bounding_box()
+                page.screenshot(path=str(HERE / "report_search.png"), full_page=True,
+                                clip={"x": 0, "y": clip["y"] - 8, "width": 800,
+                                      "height": end["y"] + end["height"] - clip["y"] + 16})
+                page.locator("#fixes").screenshot(path=str(HERE / "report_fixes.png"))
             page = br.new_page(viewport={"width": 1400, "height": 1000})
             page.set_default_timeout(180_000)
             page.goto(f"http://127.0.0.1:{server.get_port()}")

@@ -3,13 +3,15 @@ loads (they are embedded: the page works offline), nothing scrolls sideways, and
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from brace_design.anchors.baseline import symmetric_design
 from brace_design.examples import girl_158_rings
-from brace_design.model import to_json
+from brace_design.io import read_model
+from brace_design.model import BraceDesign, to_json
 from brace_design.report import build_report
 from brace_design.report.plots import line_plot
 
@@ -60,4 +62,27 @@ def test_report_in_chromium(browser, run_dir, pixels):
     assert pixels.non_background_fraction(shot) > 0.05
     pdf = page.pdf(format="A4")
     assert pdf.startswith(b"%PDF")
+    page.close()
+
+
+def test_search_section_readable_at_800px(browser, run_dir):
+    """The wider search's section (a design the search wrote on the example torso): present,
+    every table inside the 800 px page, text at least 12 px, no sideways scroll."""
+    design = read_model(Path(__file__).parents[1] / "report" / "data" / "wide_design.json", BraceDesign)
+    doc = json.loads((run_dir / "run.json").read_text())
+    page_file = run_dir / "report_wide.html"
+    page_file.write_text(build_report(run_dir, doc, design=design, torso=False).html)
+    page = browser.new_page(viewport={"width": 800, "height": 1000})
+    page.goto(page_file.as_uri())
+    sec = page.locator("#search")
+    assert sec.is_visible()
+    assert "pelvic ring 133 mm lower than fitted, between greater trochanter and iliac crest" in sec.inner_text()
+    for tid in ("ring-moves", "actuators", "reach-modes", "reach-axes", "searched", "fixes"):
+        box = page.locator(f"#{tid}").bounding_box()
+        assert box is not None and box["x"] >= 0 and box["x"] + box["width"] <= 800, tid
+    smallest = page.evaluate("() => Math.min(...Array.from(document.querySelectorAll('#search td, "
+                             "#search th, #search p, #search li')).map(e => parseFloat("
+                             "getComputedStyle(e).fontSize)))")
+    assert smallest >= 12
+    assert page.evaluate("() => document.documentElement.scrollWidth") <= 800
     page.close()

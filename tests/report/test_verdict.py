@@ -53,3 +53,13 @@ def test_failing_print_check_says_not_printable_and_why():
     assert v.sentence.startswith("Not printable: the thinnest printed wall is 0.89 mm, below the 1.2 mm "
                                  "minimum; also the upper module reaches only 18 %")
     assert "re-export the kit with thicker walls" in v.sentence
+
+
+def test_failed_export_still_says_what_the_design_cannot_do():
+    st = STAGES[:2] + [{"name": "export", "ok": False, "error": "mount_upper_05: walls thinner than 1.2 mm"}]
+    v = verdict([{"name": "stage export", "passed": False, "detail": "x"}, _task("upper", 18)], st)
+    assert v.level == "fail"
+    assert v.sentence == ("Not printable: the export step failed - mount_upper_05: walls thinner than "
+                          "1.2 mm. The design also falls short: the upper module reaches only 18 % of "
+                          "the prescribed corrective motion.")
+    assert v.fixes[0] == "fix the input the error names and run again" and len(v.fixes) == 2
