@@ -171,6 +171,14 @@ def _limit(c, thr, unit) -> str:
     return f"{op}{_num(thr, 2)} {_e(unit)}"
 
 
+def _detail(text) -> str:
+    """A check's detail as the page shows it: ``±`` for ``+-``, and the per-mode reach list that
+    section 2 tabulates replaced by a pointer to it."""
+    text = str(text)
+    head, sep, _ = text.partition("; reach per mode and axis:")
+    return (head + ("; reach per mode and axis: see section 2" if sep else "")).replace("+-", "±")
+
+
 def _checks_table(checks) -> str:
     measured = any(check_field(c, "value") is not None or check_field(c, "threshold") is not None
                    for c in checks)        # older run.json files have no figures
@@ -183,7 +191,7 @@ def _checks_table(checks) -> str:
                     f"<td class={'pass' if ok else 'fail'}>{'pass' if ok else 'FAIL'}</td>"
                     + (f"<td>{_num(val, 2)} {_e(unit) if val is not None else ''}</td>"
                        f"<td>{_limit(c, thr, unit)}</td>" if measured else "")
-                    + f"<td class=l>{_e(check_field(c, 'detail', ''))}</td></tr>")
+                    + f"<td class=l>{_e(_detail(check_field(c, 'detail', '')))}</td></tr>")
     return ("<table><tr><th class=l>check</th><th>result</th>"
             + ("<th>measured</th><th>limit</th>" if measured else "") + "<th class=l>detail</th></tr>" + "".join(rows) + "</table>")
 
