@@ -31,7 +31,8 @@ _WORDS = {"rings": "re-fitting the rings at candidate heights",
           "start": "local searches from the baseline layouts",
           "polish": "polishing the best layout", "verify": "verifying on the dense pose set",
           "repair": "repairing poses the dense check caught",
-          "catalogue": "trying catalogue actuators"}
+          "catalogue": "trying catalogue actuators",
+          "fixes": "evaluating fixes (lowered amplitudes)", "refit": "re-fitting the chosen rings"}
 
 
 def eta_words(seconds: float) -> str:
@@ -52,28 +53,29 @@ class StageClock:
 
     clock: Callable[[], float] = time.monotonic
     stage: str = ""
-    done: int = 0
+    done: float = 0.0
     total: int = 0
     wide: bool = False
     t_stage: float = 0.0
     t_first: float = math.nan
-    done_first: int = 0
+    done_first: float = 0.0
     t_last: float = math.nan
     _seen: set = field(default_factory=set)
 
-    def tick(self, stage: str, done: int, total: int) -> None:
+    def tick(self, stage: str, done: float, total: int) -> None:
+        """One report of the search; ``done`` may be fractional (a design part-way through)."""
         now = self.clock()
         if stage in ("rings", "screen"):
             self.wide = True
         if stage != self.stage:
             self.stage, self.t_stage = stage, now
-            self.t_first, self.done_first, self.t_last = math.nan, int(done), math.nan
+            self.t_first, self.done_first, self.t_last = math.nan, float(done), math.nan
         if total and total > 1 and stage not in _WORDS:
             if math.isnan(self.t_first):
-                self.t_first, self.done_first = now, int(done)
-            if int(done) != self.done or math.isnan(self.t_last):
+                self.t_first, self.done_first = now, float(done)
+            if float(done) != self.done or math.isnan(self.t_last):
                 self.t_last = now
-        self.done, self.total = int(done), int(total or 0)
+        self.done, self.total = float(done), int(total or 0)
 
     def counted(self) -> bool:
         """Whether the current stage has steps to count (total > 1; the fixed search's "start"
@@ -104,7 +106,7 @@ class StageClock:
         if not self.counted():
             return f"{self.words()} ({now - self.t_stage:.0f} s)"
         eta = self.eta_s(now)
-        return (f"{self.words()} {self.done}/{self.total}, "
+        return (f"{self.words()} {int(self.done + 1e-9)}/{self.total}, "
                 + (eta_words(eta) if eta is not None else "ETA after the first step"))
 
 

@@ -73,3 +73,15 @@ def test_log_lines_when_not_a_terminal():
     with search_progress(Console(file=buf2), disable=True) as tick:
         tick("search", 1, 3, 1.0)
     assert buf2.getvalue() == ""
+
+
+def test_fractional_steps_refine_the_eta():
+    """A design part-way through (done 0.5 of 3 after 5 s): 10 s per design, 25 s left; the count
+    shows whole designs."""
+    t = FakeTime()
+    c = StageClock(clock=t)
+    c.tick("screen", 0, 1)
+    c.tick("search", 0, 3)
+    t.t += 5
+    c.tick("search", 0.5, 3)
+    assert c.eta_s() == 25.0 and c.text() == "searching designs 0/3, ETA 25 s"

@@ -221,8 +221,8 @@ def _searched_rows(prov: Provenance) -> str:
 
 def _fixes_rows(prov: Provenance, met: bool) -> str:
     if met:
-        return ("<h3>Fixes evaluated</h3><p id=fixes>None needed: the design meets the "
-                "prescription.</p>")
+        return ("<div id=fixes-block><h3>Fixes evaluated</h3><p id=fixes>None needed: the design "
+                "meets the prescription.</p></div>")
     if not prov.fixes:
         return ""
     order = sorted(prov.fixes, key=lambda f: (not f.met, fix_size(f)))
@@ -231,12 +231,12 @@ def _fixes_rows(prov: Provenance, met: bool) -> str:
         f"<td class=l>{_e(fix_words(f))}</td><td class=l>{_e(fix_result(f))}</td>"
         f"<td class=l>{_e(f.evaluated)}</td></tr>" for f in order)
     n_met = sum(f.met for f in prov.fixes)
-    lead = (f"{n_met} of {len(prov.fixes)} evaluated changes meet the prescription."
+    lead = (f"{n_met} of {len(prov.fixes)} evaluated changes {'meets' if n_met == 1 else 'meet'} the prescription."
             if n_met else f"None of the {len(prov.fixes)} evaluated changes meets the prescription.")
-    return (f"<h3>Fixes evaluated</h3><p>{lead} Each was evaluated, not estimated: another "
+    return (f"<div id=fixes-block><h3>Fixes evaluated</h3><p>{lead} Each was evaluated, not estimated: another "
             "design searched in full, or this design verified on the lowered prescription.</p>"
             "<table id=fixes><tr><th>meets it</th><th class=l>change</th><th class=l>result</th>"
-            f"<th class=l>how it was evaluated</th></tr>{rows}</table>")
+            f"<th class=l>how it was evaluated</th></tr>{rows}</table></div>")
 
 
 def search_section(design) -> str:

@@ -42,7 +42,8 @@ def _rows(checks) -> str:
     for c in checks:
         ok = bool(_f(c, "passed"))
         v, thr, unit = _f(c, "value"), _f(c, "threshold"), _f(c, "unit") or ""
-        val = "" if v is None else f"{v:.1f} {unit}"
+        # a unitless figure (1/kappa 0.029 against 0.02) needs its digits: "0.0" would read as failing
+        val = "" if v is None else (f"{v:.1f} {unit}" if unit else f"{v:.3g}")
         lim = "" if thr is None else f"{'&le;' if _f(c, 'sense') == 'max' else '&ge;'} {thr:g} {unit}"
         col = "#0a7d20" if ok else "#b00020"
         out.append(f"<tr title='{html.escape(str(_f(c, 'detail', '')))}'>"

@@ -4,8 +4,8 @@ demo``) in headless Chromium (Playwright driving the system's Chromium):
     python docs/images/update_screenshots.py [RUN_DIR]
 
 writes report_first_screen.png (800 x 1000), report_torso.png (the report's Figure 1),
-report_search.png (what the wider search chose: ring moves, actuators, mounts, reach against the
-prescription; 800 px wide), report_fixes.png (the fixes it evaluated),
+report_search.png (what the wider search chose: ring moves, actuators, mounts, reach per mode
+against the prescription; 800 px wide), report_fixes.png (the fixes it evaluated),
 viewer_browser.png (1400 x 1000, home), viewer_browser_out.png (after the first jump button,
 lower module then upper, that drives a leg out of stroke) and viewer_scene.png (the matplotlib
 snapshot) next to this file."""
@@ -26,6 +26,14 @@ from brace_design.viewer.scene import BracePose, jump_targets, pose_view
 from brace_design.viewer.snapshot import render_png
 
 HERE = Path(__file__).resolve().parent
+
+
+#: scroll the GUI panel (every scrolling ancestor of the status block) back to its top
+_PANEL_TO_TOP = """() => { const e = document.querySelector('[data-role=status]');
+  if (!e) return false;
+  for (let p = e.parentElement; p; p = p.parentElement)
+    if (p.scrollHeight > p.clientHeight + 2) p.scrollTop = 0;
+  return true; }"""
 
 
 def out_of_stroke_jump(design):
@@ -64,12 +72,14 @@ def main(run: Path) -> None:
             page.screenshot(path=str(HERE / "report_first_screen.png"))
             page.locator("figure").first.screenshot(path=str(HERE / "report_torso.png"))
             if page.locator("#search").count():
-                clip = page.locator("#search").bounding_box()
-                end = page.locator("#reach-axes").bounding_box()
+                # page coordinates (the element screenshot above scrolled the page)
+                top, bottom = page.evaluate(
+                    "() => [document.querySelector('#search').getBoundingClientRect().top,"
+                    " document.querySelector('#reach-modes').getBoundingClientRect().bottom]"
+                    ".map(v => v + window.scrollY)")
                 page.screenshot(path=str(HERE / "report_search.png"), full_page=True,
-                                clip={"x": 0, "y": clip["y"] - 8, "width": 800,
-                                      "height": end["y"] + end["height"] - clip["y"] + 16})
-                page.locator("#fixes").screenshot(path=str(HERE / "report_fixes.png"))
+                                clip={"x": 0, "y": top - 64, "width": 800, "height": bottom - top + 80})
+                page.locator("#fixes-block").screenshot(path=str(HERE / "report_fixes.png"))
             page = br.new_page(viewport={"width": 1400, "height": 1000})
             page.set_default_timeout(180_000)
             page.goto(f"http://127.0.0.1:{server.get_port()}")
@@ -82,7 +92,11 @@ def main(run: Path) -> None:
             t0 = time.perf_counter()
             while "out" not in app.view.leg_state and time.perf_counter() - t0 < 60:
                 time.sleep(0.2)
-            page.locator("[data-role=status]").scroll_into_view_if_needed()
+            page.mouse.move(5, 5)   # no button tooltip in the picture
+            for _ in range(20):     # viser swaps the panel's element when its text changes
+                if page.evaluate(_PANEL_TO_TOP):
+                    break
+                time.sleep(0.5)
             settle(page, 5.0)
             page.screenshot(path=str(HERE / "viewer_browser_out.png"))
             print(f"out of stroke after the {('lower', 'upper')[m]} module's {label} jump")

@@ -10,6 +10,10 @@ def test_panel_lists_every_check_and_says_fail(design):
     for c in pose_checks(home, design):
         assert c["name"] in h
     assert "upper module task space" in h and "1 FAIL" in h and "shared by every open tab" in h
+    # a unitless figure keeps its digits (1/kappa 0.029 against 0.02 must not read "0.0")
+    k = status_html(home, design, run_checks=[{"name": "lower module conditioning", "passed": True,
+                                               "value": 0.02947, "threshold": 0.02, "unit": ""}])
+    assert ">0.0295<" in k
     q = jump_targets(design, "upper")["+rz (10 deg)"]
     v = pose_view(design, BracePose.from_displacements(design, None, q))
     n_bad = sum(not c["passed"] for c in pose_checks(v, design))
