@@ -147,9 +147,12 @@ def reach_tables(design, prov_doc: dict | None = None) -> str:
             cells.append(f"<td class=l>{_e(_amp(md.amplitude, units))}</td>"
                          + _cell(plus, minus, md.amplitude, units))
         rows.append(f"<tr><td class=l>{_e(MODE_WORDS[name])}</td>{''.join(cells)}</tr>")
+    how = {"ellipsoid": "of the ellipsoid through the modes' extremes",
+           "hull": "of every blend of the modes"}
     comb = "".join(f"<td class=l>all modes together</td><td class=l><span class="
                    f"{'pass' if m.get(f'{mod}.scale', 0) >= 1 else 'fail'}>{pct(min(m.get(f'{mod}.scale', math.nan), 1.0))}"
-                   "</span> of the prescription's ellipsoid</td>" for mod in MODULE_NAMES)
+                   f"</span> {how.get(design.task(mod).kind, 'of the prescribed task space')}</td>"
+                   for mod in MODULE_NAMES)
     rows.append(f"<tr><td class=l>combined</td>{comb}</tr>")
     head = ("<tr><th class=l rowspan=2>motion</th><th colspan=2>lower module</th><th colspan=2>upper "
             "module</th></tr><tr><th class=l>prescribed</th><th class=l>reached</th>"
@@ -157,8 +160,9 @@ def reach_tables(design, prov_doc: dict | None = None) -> str:
     out = ("<h3>Reach against the prescription</h3><table id=reach-modes>" + head + "".join(rows)
            + "</table><p class=note>Each mode on its own, in both directions (+ / − when they "
            "differ); % is the smaller direction's share of the prescribed amplitude. "
-           "<i>Combined</i>: the share of the whole prescribed motion (every mode at once) that "
-           "stays inside every limit.</p>")
+           "<i>Combined</i>: the share of the whole prescribed motion - the modes blended, or the "
+           "ellipsoid through their extremes, as the prescription asks - that stays inside every "
+           "limit.</p>")
     axis_rows = []
     for i, ax in enumerate(_AXES):
         vals = [m.get(f"{mod}.reach_axis.{ax}") for mod in MODULE_NAMES]
