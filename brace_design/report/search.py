@@ -218,8 +218,8 @@ def _searched_rows(prov: Provenance) -> str:
             "<th>worst 1/&kappa;: lower / upper</th></tr>"
             + "".join(rows) + f"</table><p class=note>{len(prov.searched)} designs optimised and "
             f"verified on the dense pose set{t}. Ring moves: chosen minus fitted height (− = "
-            "lower). Actuator codes: the Actuonix L16 family, stroke in mm and gearbox ratio "
-            "(L16-50-150 = 50 mm stroke, 150:1). Reach: share of the whole prescribed motion; "
+            "lower). Actuator codes as in the actuators table (L16-50-150: the Actuonix L16 with "
+            "50 mm stroke and 150:1 gearbox; seed000-210: the seed brace's 210:1 actuator). Reach: share of the whole prescribed motion; "
             "1/&kappa;: conditioning at the worst pose (0 singular, 1 ideal).</p>")
 
 

@@ -45,7 +45,11 @@ def move_words(level: str, move_mm: float, window: str = "") -> str:
 def actuator_short(name: str) -> str:
     """A catalogue code in few words: ``"L16-50-150"`` -> "L16 with 50 mm stroke (L16-50-150)"."""
     m = _L16.match(name)
-    return f"L16 with {m.group(1)} mm stroke ({name})" if m else name
+    if m:
+        return f"L16 with {m.group(1)} mm stroke ({name})"
+    if name.startswith("seed000-"):
+        return f"the seed brace's {name.split('-', 1)[1]}:1 actuator ({name})"
+    return name
 
 
 RING_MOVE = re.compile(r"\b(pelvic|mid|upper) ring ([+-]\d+(?:\.\d+)?) mm|\b(pelvic|mid|upper) ring as fitted")

@@ -7,7 +7,7 @@ writes report_first_screen.png (800 x 1000), report_torso.png (the report's Figu
 report_search.png (what the wider search chose: ring moves, actuators, mounts, reach per mode
 against the prescription; 800 px wide), report_fixes.png (the fixes it evaluated),
 viewer_browser.png (1400 x 1000, home), viewer_browser_out.png (after the first jump button,
-lower module then upper, that drives a leg out of stroke) and viewer_scene.png (the matplotlib
+lower module then upper, that drives a leg out of stroke, else the one failing the most checks) and viewer_scene.png (the matplotlib
 snapshot) next to this file."""
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from brace_design.commands.view import build_view
 from brace_design.report.pdf import find_chromium
 from brace_design.viewer.app import start_server
 from brace_design.viewer.load import load_run_checks
-from brace_design.viewer.scene import BracePose, jump_targets, pose_view
+from brace_design.viewer.scene import BracePose, jump_targets, pose_checks, pose_view
 from brace_design.viewer.snapshot import render_png
 
 HERE = Path(__file__).resolve().parent
@@ -37,15 +37,21 @@ _PANEL_TO_TOP = """() => { const e = document.querySelector('[data-role=status]'
 
 
 def out_of_stroke_jump(design):
-    """(module index, button label) of the first axis-extreme jump that drives a leg out."""
+    """(module index, button label) of the first axis-extreme jump that drives a leg out of
+    stroke, else of the jump that fails the most checks at its pose."""
+    best, n_best = None, -1
     for m, name in enumerate(("lower", "upper")):
         for label, q in jump_targets(design, name).items():
             if not label[0] in "+-":
                 continue
             qs = (q, None) if m == 0 else (None, q)
-            if "out" in pose_view(design, BracePose.from_displacements(design, *qs)).leg_state:
+            view = pose_view(design, BracePose.from_displacements(design, *qs))
+            if "out" in view.leg_state:
                 return m, label.split(" ")[0]
-    raise SystemExit("no jump button drives a leg out of stroke on this design")
+            n_bad = sum(not c["passed"] for c in pose_checks(view, design))
+            if n_bad > n_best:
+                best, n_best = (m, label.split(" ")[0]), n_bad
+    return best
 
 
 def settle(page, seconds=8.0):
@@ -90,7 +96,7 @@ def main(run: Path) -> None:
             m, label = out_of_stroke_jump(b.scene.design)
             page.get_by_role("button", name=label, exact=True).nth(m).click()
             t0 = time.perf_counter()
-            while "out" not in app.view.leg_state and time.perf_counter() - t0 < 60:
+            while app.view is b.scene.home and time.perf_counter() - t0 < 60:   # until the jump lands
                 time.sleep(0.2)
             page.mouse.move(5, 5)   # no button tooltip in the picture
             for _ in range(20):     # viser swaps the panel's element when its text changes
@@ -99,7 +105,8 @@ def main(run: Path) -> None:
                 time.sleep(0.5)
             settle(page, 5.0)
             page.screenshot(path=str(HERE / "viewer_browser_out.png"))
-            print(f"out of stroke after the {('lower', 'upper')[m]} module's {label} jump")
+            print(f"after the {('lower', 'upper')[m]} module's {label} jump: legs "
+                  f"{'out of stroke' if 'out' in app.view.leg_state else 'in stroke'}")
             br.close()
     finally:
         server.stop()
