@@ -58,18 +58,18 @@ _RINGS_HEAD = re.compile(r"^(?:(?:pelvic|mid|upper) ring (?:[+-]\d+(?:\.\d+)? mm
 
 def rings_words(text: str) -> str:
     """``"pelvic ring -133 mm, mid ring as fitted, upper ring -39 mm"`` -> "pelvic ring 133 mm
-    lower, mid ring as fitted, upper ring 39 mm lower than fitted"."""
-    parts = []
+    lower, upper ring 39 mm lower than fitted, mid ring as fitted"."""
+    moved, kept = [], []
     for m in RING_MOVE.finditer(text):
-        if m.group(3):
-            parts.append(f"{m.group(3)} ring as fitted")
+        lvl = m.group(1) or m.group(3)
+        v = float(m.group(2)) if m.group(2) else 0.0
+        if abs(v) >= 0.5:
+            moved.append(f"{lvl} ring {abs(v):.0f} mm {'lower' if v < 0 else 'higher'}")
         else:
-            v = float(m.group(2))
-            parts.append(f"{m.group(1)} ring {abs(v):.0f} mm {'lower' if v < 0 else 'higher'}"
-                         if abs(v) >= 0.5 else f"{m.group(1)} ring as fitted")
-    if not parts:
+            kept.append(f"{lvl} ring as fitted")
+    if not moved and not kept:
         return text
-    return ", ".join(parts) + (" than fitted" if any("mm" in p for p in parts) else "")
+    return ", ".join(([", ".join(moved) + " than fitted"] if moved else []) + kept)
 
 
 def plain(text: str) -> str:

@@ -96,7 +96,7 @@ def test_fixes_listed_met_first_in_plain_words(design, wide):
 def test_plain_words():
     assert plain("pelvic ring -133 mm, mid ring as fitted, upper ring +12 mm, actuators L16-50-150 / "
                  "L16-100-150, separate mounts") == (
-        "pelvic ring 133 mm lower, mid ring as fitted, upper ring 12 mm higher than fitted; L16 with "
+        "pelvic ring 133 mm lower, upper ring 12 mm higher than fitted, mid ring as fitted; L16 with "
         "50 mm stroke (L16-50-150) on the lower module, L16 with 100 mm stroke (L16-100-150) on the "
         "upper; separate middle mounts (24 parts)")
     assert plain("upper module: lower heave to 5 mm") == "upper module: lower heave to 5 mm"
