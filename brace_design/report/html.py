@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..model import MODULE_NAMES
+from .search import search_section
 from .verdict import Verdict, actuator_label, check_field, verdict
 
 __all__ = ["Report", "build_report", "render_report", "CAPTIONS"]
@@ -170,6 +171,14 @@ def _limit(c, thr, unit) -> str:
     return f"{op}{_num(thr, 2)} {_e(unit)}"
 
 
+def _detail(text) -> str:
+    """A check's detail as the page shows it: ``±`` for ``+-``, and the per-mode reach list that
+    section 2 tabulates replaced by a pointer to it."""
+    text = str(text)
+    head, sep, _ = text.partition("; reach per mode and axis:")
+    return (head + ("; reach per mode and axis: see section 2" if sep else "")).replace("+-", "±")
+
+
 def _checks_table(checks) -> str:
     measured = any(check_field(c, "value") is not None or check_field(c, "threshold") is not None
                    for c in checks)        # older run.json files have no figures
@@ -182,7 +191,7 @@ def _checks_table(checks) -> str:
                     f"<td class={'pass' if ok else 'fail'}>{'pass' if ok else 'FAIL'}</td>"
                     + (f"<td>{_num(val, 2)} {_e(unit) if val is not None else ''}</td>"
                        f"<td>{_limit(c, thr, unit)}</td>" if measured else "")
-                    + f"<td class=l>{_e(check_field(c, 'detail', ''))}</td></tr>")
+                    + f"<td class=l>{_e(_detail(check_field(c, 'detail', '')))}</td></tr>")
     return ("<table><tr><th class=l>check</th><th>result</th>"
             + ("<th>measured</th><th>limit</th>" if measured else "") + "<th class=l>detail</th></tr>" + "".join(rows) + "</table>")
 
@@ -392,12 +401,17 @@ def build_report(out: str | Path, doc: dict, *, design=None, torso: bool = True,
 
     sections = {
         "1_rings": lambda: _rings_table(out) + stage_figs("1_rings", grid=True),
-        "2_design": lambda: _design_table(design) + reach_html() + stage_figs("2_design"),
+        "2_design": lambda: (search_html() + "<h3>Design figures</h3>" + _design_table(design)
+                             + reach_html() + stage_figs("2_design")),
         "3_kit": lambda: stage_figs("3_kit") + _bom_table(out),
         "4_sim": lambda: _sim_tables(out, design) + stage_figs("4_sim", grid=True),
     }
-    titles = {"1_rings": "1. Rings fitted to the scan", "2_design": "2. Actuator placement",
+    titles = {"1_rings": "1. Rings fitted to the scan", "2_design": "2. Design search and actuator placement",
               "3_kit": "3. Printable kit", "4_sim": "4. Simulation (MuJoCo, DC-motor actuators)"}
+
+    def search_html() -> str:
+        body = search_section(design)
+        return f"<div id=search>{body}</div>" if body else ""
 
     def reach_html() -> str:
         if design is None:
