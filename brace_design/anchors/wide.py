@@ -47,6 +47,8 @@ from .verify import verify_module
 
 MODULES = ("lower", "upper")
 LAMBDA = 0.02
+#: share of one design's search done when ``optimise_anchors`` reports each step (progress)
+_STEP_SHARE = {"start": 0.0, "polish": 0.85, "verify": 0.9, "repair": 0.95}
 
 
 @dataclass(frozen=True)
@@ -292,11 +294,21 @@ def optimise_brace(rings: RingSet, *, scan=None, prescription: Prescription | st
         a_up = _pick_gear(fams[fu][1], pref_ratio)
         ts = time.perf_counter()
         req_run = dataclasses.replace(req, limits=search_limits(req, (a_lo, a_up)))
+        k_run = len(runs)
+
+        def inner(stage, d_done, d_total, best):
+            # this search's own steps as a fraction of one design: the display counts
+            # designs and estimates the time left from the rate
+            f = _STEP_SHARE.get(stage, 0.0)
+            if stage == "search" and d_total:
+                f = 0.1 + 0.7 * min(d_done / d_total, 1.0)
+            tick("search", k_run + f, n_runs, best)
+
         d = optimise_anchors(rs, a_lo, tasks["lower"], load, task_upper=tasks["upper"],
                              actuator_upper=a_up, requirements=req_run,
                              layout=dataclasses.replace(lay, shared_mid=shared), objective=objective,
                              seed=run_seed, budget=b_run, threads=threads, suggest_actuators=False,
-                             baseline=starts is None, starts=starts)
+                             baseline=starts is None, starts=starts, progress=inner)
         rec = {"rings": _combo_words(cands, p, k, u), "ring_index": [p, k, u],
                "top_index": top.index(c),
                "actuators": [a_lo.name, a_up.name], "mounts": "shared" if shared else "separate",
@@ -374,6 +386,7 @@ def optimise_brace(rings: RingSet, *, scan=None, prescription: Prescription | st
                           "scale": rec["scale"], "evaluated": "full search + dense verification"})
     reach_metrics, reach_lines = design_reach(best_d, presc, req)
     if not met:
+        tick("fixes", 0, 1, float("nan"))
         fixes += _amplitude_fixes(best_d, presc, reach_metrics, req, load)
 
     # 5. re-express on the rings fit gives at the chosen heights
@@ -385,6 +398,7 @@ def optimise_brace(rings: RingSet, *, scan=None, prescription: Prescription | st
         heights = {"pelvic": cands.heights["pelvic"][p], "mid": cands.heights["mid"][k],
                    "upper": cands.heights["upper"][u]}
         try:
+            tick("refit", 0, 1, float("nan"))
             rs_new, shift = refit(scan, rings, heights)
         except (FitError, ScanError) as e:  # fitted once already; a failure here is a bug
             raise DesignError(f"re-fitting the chosen rings failed: {e}") from None
