@@ -18,11 +18,14 @@ from __future__ import annotations
 
 import tomllib
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from importlib import resources
+from typing import TYPE_CHECKING
 
 import numpy as np
-from manifold3d import Manifold
+
+if TYPE_CHECKING:       # manifold3d only for the mesh functions: the kinematics engine imports
+    from manifold3d import Manifold     # this module for the outline alone
 
 from .errors import BraceDesignError
 from .model import ActuatorSpec, BraceDesign, Ring
@@ -31,12 +34,33 @@ from .model import ActuatorSpec, BraceDesign, Ring
 @dataclass(frozen=True)
 class Segment:
     """A cylinder of ``radius`` (m) along the leg between two stations; ``start``/``end`` are
-    ``(anchor, offset)`` with anchor ``"base"`` (t = offset) or ``"platform"`` (t = L - offset)."""
+    ``(anchor, offset)`` with anchor ``"base"`` (t = offset) or ``"platform"`` (t = L - offset).
+    held_by: ``"base"`` / ``"platform"`` for the joint parts the mount at that end holds (the
+    U-joint in its clevis: their clearance to the ring carrying that mount is the mount rules'
+    standoff, not a body clearance), ``""`` for the actuator itself."""
 
     name: str
     start: tuple[str, float]
     end: tuple[str, float]
     radius: float
+    held_by: str = ""
+
+
+#: ``OutlineArrays.held`` codes: segment held by no mount, by the base mount, by the platform one
+HELD_NONE, HELD_BASE, HELD_PLATFORM = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class OutlineArrays:
+    """An outline as arrays for vectorised and compiled code (S segments): anchor (S, 2) int64
+    (0 = base, 1 = platform) and offset (S, 2) m of each segment's start and end station;
+    radius (S,) m; held (S,) int64 (:data:`HELD_NONE`, :data:`HELD_BASE`, :data:`HELD_PLATFORM`).
+    Station of (anchor, offset) on a leg of length L: ``offset`` or ``L - offset``."""
+
+    anchor: np.ndarray
+    offset: np.ndarray
+    radius: np.ndarray
+    held: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -52,6 +76,44 @@ class ActuatorOutline:
     @property
     def max_radius(self) -> float:
         return max(s.radius for s in self.segments)
+
+    @cached_property
+    def arrays(self) -> OutlineArrays:
+        """The segments as :class:`OutlineArrays` (read-only)."""
+        code = {"base": 0, "platform": 1}
+        held = {"": HELD_NONE, "base": HELD_BASE, "platform": HELD_PLATFORM}
+        out = OutlineArrays(
+            np.array([[code[s.start[0]], code[s.end[0]]] for s in self.segments], np.int64),
+            np.array([[s.start[1], s.end[1]] for s in self.segments], float),
+            np.array([s.radius for s in self.segments], float),
+            np.array([held[s.held_by] for s in self.segments], np.int64))
+        for a in (out.anchor, out.offset, out.radius, out.held):
+            a.setflags(write=False)
+        return out
+
+    def sample_plan(self, L_max: float, spacing: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Points along the leg axis for the torso check: (seg (M,) int64, frac (M,), radius
+        (M,) m), the point ``t0 + frac (t1 - t0)`` of segment ``seg`` with the clearance taken
+        from ``radius``. :meth:`points_per_segment` points on each segment, a station two
+        neighbouring segments share sampled once with the larger radius."""
+        n = self.points_per_segment(L_max, spacing)
+        seg, frac, rad = [], [], []
+        for s, k in enumerate(n):
+            f = np.linspace(0.0, 1.0, int(k))
+            r = self.segments[s].radius
+            if s and self.segments[s].start == self.segments[s - 1].end:
+                rad[-1] = max(rad[-1], r)            # the shared station, once
+                f = f[1:]
+            seg += [s] * len(f)
+            frac += list(f)
+            rad += [r] * len(f)
+        return np.array(seg, np.int64), np.array(frac, float), np.array(rad, float)
+
+    def points_per_segment(self, L_max: float, spacing: float) -> np.ndarray:
+        """(S,) int64 sample count along each segment so neighbouring points are at most
+        ``spacing`` (m) apart on a leg of length ``L_max`` (both ends always: >= 2)."""
+        t0, t1, _ = self.stations(np.array(L_max))
+        return np.maximum(2, np.ceil((t1 - t0) / spacing - 1e-9).astype(np.int64) + 1)
 
     def stations(self, L: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """For leg lengths L (...): t0, t1 (..., S) axial limits and r (S,) radii (m). Segments
@@ -79,6 +141,16 @@ def _table() -> dict:
     return tomllib.loads(text)
 
 
+def cylinder_outline(actuator: ActuatorSpec, trim: float | None = None) -> ActuatorOutline:
+    """The coarse body model: one cylinder of ``body_diameter`` between ``trim`` (m, default
+    ``joint_extra / 2``) from each joint centre."""
+    t = actuator.joint_extra / 2 if trim is None else float(trim)
+    return ActuatorOutline(actuator.name, (Segment("body", ("base", t), ("platform", t),
+                                                   actuator.body_diameter / 2),),
+                           f"a {actuator.body_diameter * 1e3:.0f} mm cylinder between the joints",
+                           ("body",))
+
+
 def outline_for(actuator: ActuatorSpec, table: dict | None = None) -> ActuatorOutline:
     """The outline of ``actuator`` (its family's entry, sized by its closed length and
     ``joint_extra``). An actuator without an entry gets the conservative cylinder of its
@@ -88,10 +160,9 @@ def outline_for(actuator: ActuatorSpec, table: dict | None = None) -> ActuatorOu
     fam = actuator.name.split("-")[0]
     je = actuator.joint_extra / 2
     if fam not in tab:
-        r = actuator.body_diameter / 2
-        return ActuatorOutline(actuator.name, (Segment("body", ("base", je), ("platform", je), r),),
-                               f"no outline for {fam!r}: a {actuator.body_diameter * 1e3:.0f} mm "
-                               "cylinder between the joints", ("body",))
+        cyl = cylinder_outline(actuator)
+        return ActuatorOutline(actuator.name, cyl.segments, f"no outline for {fam!r}: "
+                               + cyl.source, cyl.assumed)
     e = tab[fam]
     missing = [f for f in _FIELDS if f not in e]
     if missing:
@@ -109,18 +180,18 @@ def outline_for(actuator: ActuatorSpec, table: dict | None = None) -> ActuatorOu
     r_h = 0.5 * np.hypot(v["housing_width"], v["housing_depth"])
     h0 = je + v["rear_clevis"]
     h1 = h0 + housing
-    segs = [Segment("base U-joint", ("base", 0.0), ("base", je), v["u_joint_radius"]),
+    segs = [Segment("base U-joint", ("base", 0.0), ("base", je), v["u_joint_radius"], "base"),
             Segment("rear clevis", ("base", je), ("base", h0), v["rear_clevis_radius"]),
             Segment("housing", ("base", h0), ("base", h1), float(r_h)),
             Segment("rod", ("base", h1), ("platform", je + v["rod_end"]), v["rod_diameter"] / 2),
             Segment("rod end", ("platform", je + v["rod_end"]), ("platform", je),
                     v["rod_end_radius"]),
             Segment("platform U-joint and load cell", ("platform", je), ("platform", 0.0),
-                    v["load_cell_radius"])]
+                    v["load_cell_radius"], "platform")]
     if e.get("housing_end", "base") == "platform":
         flip = {"base": "platform", "platform": "base"}
         segs = [Segment(s.name, (flip[s.end[0]], s.end[1]), (flip[s.start[0]], s.start[1]),
-                        s.radius) for s in reversed(segs)]
+                        s.radius, flip.get(s.held_by, "")) for s in reversed(segs)]
     return ActuatorOutline(actuator.name, tuple(segs), str(e.get("source", "")),
                            tuple(e.get("assumed", ())))
 
@@ -243,7 +314,7 @@ def leg_leg_clearance(outline_i: ActuatorOutline, A_i, B_i, outline_j: ActuatorO
 # ------------------------------------------------------------------------------------------
 
 def body_manifold(outline: ActuatorOutline, A: np.ndarray, B: np.ndarray,
-                  segments: int = 48) -> Manifold:
+                  segments: int = 48) -> "Manifold":
     """The outline of one leg A -> B (3,) as a manifold solid (same frame, m)."""
     from .parts.geometry import cylinder
     A, B = np.asarray(A, float), np.asarray(B, float)
@@ -258,8 +329,8 @@ def body_manifold(outline: ActuatorOutline, A: np.ndarray, B: np.ndarray,
     return out
 
 
-def solid_clearance(outline: ActuatorOutline, A: np.ndarray, B: np.ndarray, solid: Manifold,
-                    search: float = 0.03, body: Manifold | None = None) -> float:
+def solid_clearance(outline: ActuatorOutline, A: np.ndarray, B: np.ndarray, solid: "Manifold",
+                    search: float = 0.03, body: "Manifold | None" = None) -> float:
     """Distance (m) between the outline of leg A -> B (3,) and a printed part's solid (same
     frame), measured on the meshes with manifold3d's ``min_gap`` (capped at ``search``); when
     they intersect, minus the depth of the part's deepest point inside the outline."""

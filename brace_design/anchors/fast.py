@@ -9,7 +9,9 @@ grid scales), minimised over rays; verification on the engine's dense sample set
 approximation afterwards (``anchors.verify``).
 
 Same formulas as ``kinematics.stewart`` (Ray et al. 2023, eq. 1-6 and 12; the statics ``w = J_inv^T tau``)
-written for a leading population axis; ``tests/anchors`` check the two agree.
+written for a leading population axis; ``tests/anchors`` check the two agree. The leg body is the
+actuator's outline (``actuator_body.outline_for``), segment capsules as in
+``kinematics.interference``.
 """
 
 from __future__ import annotations
@@ -19,7 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..kinematics.interference import segment_band_distance, trunk_points
+from ..actuator_body import HELD_BASE, HELD_NONE, HELD_PLATFORM, outline_for
+from ..kinematics.interference import (GOLDEN_STEPS, outline_segments, segment_band_distance,
+                                      trunk_points)
 from ..kinematics.pose import pose_to_matrix
 from ..kinematics.taskspace import displaced_pose, sample_task_space
 from ..model import ActuatorSpec, RingSet, TaskSpace
@@ -50,6 +54,18 @@ def segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndar
 
 
 _PAIRS = np.array([(i, j) for i in range(6) for j in range(i + 1, 6)])
+
+
+def clip_margins(raw: np.ndarray, floor: float) -> np.ndarray:
+    """Clip margins (..., 7) (SI, columns :data:`CONSTRAINTS`) in place as the kernel does
+    (:class:`ModuleProblem`): leg-leg and torso at ``max(stroke, floor)``, band at
+    ``max(min(stroke, leg-leg, torso), floor)``. Returns ``raw``."""
+    cap = np.maximum(raw[..., 0], floor)
+    raw[..., 2] = np.minimum(raw[..., 2], cap)
+    raw[..., 3] = np.minimum(raw[..., 3], cap)
+    raw[..., 5] = np.minimum(raw[..., 5], np.maximum(np.minimum(raw[..., 0], np.minimum(
+        raw[..., 2], raw[..., 3])), floor))
+    return raw
 
 
 def _kernel():
@@ -100,11 +116,23 @@ class ModuleProblem:
     """Precomputed poses, load and limits of one module; :meth:`evaluate` is the hot path.
 
     n_dirs: random boundary directions added to the axis extremes and pairwise diagonals;
-    t_grid: scales (0, 1] sampled on each ray; leg_points: points per leg for the torso check;
-    band_points: points per band crossing for the leg-band check;
+    t_grid: scales (0, 1] sampled on each ray; leg_points: the torso check samples each outline
+    segment at most ``L_max / (leg_points - 1)`` apart; band_points: the leg-band check samples
+    each segment's crossing of a band at most ``L_max / (band_points - 1)`` apart, then refines
+    (``kinematics.interference.GOLDEN_STEPS``);
     search_margin: extra margin at task scale 1 (m; proportional to ``task.scale`` below 1; the
     same fraction 1 mm -> 1 deg of bend, 2 % of force) the
     normalised ``margins`` demand beyond the requirements (``raw`` excludes it).
+
+    Clipped columns: the leg-leg and torso columns of ``raw`` are ``min(clearance, max(stroke
+    column, exact_floor))`` and the band column ``min(clearance, max(min(stroke, leg-leg, torso
+    columns), exact_floor))``, with ``exact_floor = search_margin`` (set it to inf for exact
+    columns). Those columns share the
+    stroke column's normalisation, so the smallest normalised margin of every pose (what
+    :meth:`scale` reads) and every margin below the search margin (what the feasibility phase's
+    violation sums) are unchanged, while the kernel skips the outline pairs and band crossings
+    that cannot come below the clip -- most of them (trunk points by the trunk models' rate
+    bound ``kernel.LIPSCHITZ``).
     """
 
     def __init__(self, rings: RingSet, module: str, actuator: ActuatorSpec, task: TaskSpace,
@@ -117,6 +145,7 @@ class ModuleProblem:
         # margin the search keeps is scaled with the requested task scale (2 mm at scale 1)
         self.search_margin = float(search_margin) * min(1.0, max(float(task.scale), 0.0)) \
             if task.kind != "poses" else float(search_margin)
+        self.exact_floor = self.search_margin
         self.T_home = rings.T_lower_upper(module)
         lo = rings[MODULE_RINGS[module][0]]
         self.R_lo, self.p_lo = lo.R_PR, lo.p_PR
@@ -138,28 +167,42 @@ class ModuleProblem:
         self.wrench = np.asarray(wrench, float)
         self.Kq = None if stiffness is None else q @ np.asarray(stiffness).T   # (N, 6)
         self.F_allow = actuator.max_force / 1.0                # divided by the safety factor below
-        self.frac = np.linspace(0.0, 1.0, leg_points)
-        self.trim = actuator.joint_extra / 2
+        self.trim = actuator.joint_extra / 2          # the cross-module check's cylinder
+        self.outline = outline_for(actuator)
+        self.torso_plan = self.outline.sample_plan(actuator.L_max,
+                                                   actuator.L_max / max(leg_points - 1, 1))
         self.band_points = band_points
+        self.seg_band_points = self.outline.points_per_segment(
+            actuator.L_max, actuator.L_max / max(band_points - 1, 1))
         # ring bands the legs could touch, as (R_lo_ring: lower ring frame -> ring frame,
-        # p: lower-ring-frame position of the ring origin, ring)
+        # p: lower-ring-frame position of the ring origin, ring, held code of the joint
+        # segments that skip it: its own mounts hold them)
         self.bands = []
+        lo_lvl, up_lvl = MODULE_RINGS[module]
         for r in bands_near(rings, module, req.limits):
             R = self.R_lo.T @ r.R_PR                         # ring axes in the lower ring frame
-            self.bands.append((R, self.R_lo.T @ (r.p_PR - self.p_lo), r))
+            skip = HELD_BASE if r.level == lo_lvl else HELD_PLATFORM if r.level == up_lvl else HELD_NONE
+            self.bands.append((R, self.R_lo.T @ (r.p_PR - self.p_lo), r, skip))
         # the compiled kernel's torso arguments, or None: the numpy path runs
-        self._kernel_args = _kernel_torso(trunk) if req.band_margin is None else None
+        self._kernel_args = _kernel_torso(trunk)
         # the kernel wants C-contiguous float64 arrays
         cont = np.ascontiguousarray
         self._R, self._p, self._Rq = cont(self.R, float), cont(self.p, float), cont(self.Rq, float)
         self._R_home, self._p_home = cont(self.T_home[:3, :3], float), cont(self.T_home[:3, 3], float)
         self._R_lo, self._p_lo = cont(self.R_lo, float), cont(self.p_lo, float)
         self._Kq = cont(self.Kq, float) if self.Kq is not None else np.zeros((1, 6))
+        nb = len(self.bands)
+        self._band_args = (
+            cont(np.array([b[0] for b in self.bands], float).reshape(nb, 3, 3)),
+            cont(np.array([b[1] for b in self.bands], float).reshape(nb, 3)),
+            cont(np.array([(b[2].a, b[2].b, b[2].thickness, b[2].band_width / 2)
+                           for b in self.bands], float).reshape(nb, 4)),
+            np.array([b[3] for b in self.bands], np.int64))
 
     @property
     def path(self) -> str:
         """Which implementation :meth:`evaluate` runs: "kernel" (compiled, ``anchors.kernel``) or
-        "numpy" (a trunk model the kernel does not know, or the band check enforced)."""
+        "numpy" (a trunk model the kernel does not know)."""
         return "numpy" if self._kernel_args is None else "kernel"
 
     def with_safety(self, safety_factor: float) -> "ModuleProblem":
@@ -215,30 +258,42 @@ class ModuleProblem:
         cp = np.einsum("pnkj,pnkj->pnk", u, up)
         cmin = np.minimum(cb, cp).min(-1)
         raw[..., 1] = req.bend_limit - np.arccos(np.clip(cmin, -1.0, 1.0))
-        # leg-leg (m): actuator bodies = leg segments trimmed by half the joint extra at each end
-        tr = self.trim
-        P1 = A[:, None] + tr * u
-        Q1 = A[:, None] + (L - tr)[..., None] * u
+        # the actuator outline's segments along every leg (stations follow the leg length)
+        ol = self.outline.arrays
+        A_n = np.broadcast_to(A[:, None], u.shape)
+        S0, S1, empty = outline_segments(self.outline, A_n, u, L)              # (P, N, 6, S, 3)
+        r = ol.radius
+        # leg-leg (m): segment capsule to segment capsule, over the 15 pairs
         i, j = _PAIRS[:, 0], _PAIRS[:, 1]
-        d = segment_distance(P1[:, :, i], Q1[:, :, i], P1[:, :, j], Q1[:, :, j])
-        raw[..., 2] = d.min(-1) - (act.body_diameter + req.leg_margin)
-        # leg-torso (m): body surface (axis - radius) to the trunk
-        s = tr + self.frac[:, None, None, None] * (L - 2 * tr)                  # (F, P, N, 6)
-        pts = A[:, None] + s[..., None] * u                                     # (F, P, N, 6, 3)
+        with np.errstate(invalid="ignore", divide="ignore"):     # empty segments: masked below
+            d = segment_distance(S0[:, :, i, :, None], S1[:, :, i, :, None],
+                                 S0[:, :, j, None, :], S1[:, :, j, None, :]) - r[:, None] - r[None, :]
+        d = np.where(empty[:, :, i, :, None] | empty[:, :, j, None, :], np.inf, d)
+        raw[..., 2] = d.min(axis=(-1, -2, -3)) - req.leg_margin
+        # leg-torso (m): points along every segment's axis to the trunk, minus its radius
+        t0, t1, _ = self.outline.stations(L)                                   # (P, N, 6, S)
+        seg, frac, rad = self.torso_plan
+        ts = t0[..., seg] + frac * (t1 - t0)[..., seg]                         # (P, N, 6, M)
+        pts = A[:, None, :, None] + ts[..., None] * u[..., None, :]
         # the trunk follows the rings (kinematics.interference.trunk_points): poses first
-        pts = np.moveaxis(trunk_points(np.moveaxis(pts, 2, 0), self.R, self.p,
-                                       self.T_home[:3, :3], self.T_home[:3, 3]), 0, 2)
-        pts_P = pts @ self.R_lo.T + self.p_lo
-        dt = self.trunk(pts_P).min(axis=(0, -1))
-        raw[..., 3] = dt - act.body_diameter / 2 - req.torso_margin
-        # leg-band (m): body surface to every ring band in reach (kinematics.interference)
-        rb = act.body_diameter / 2
+        pts = np.moveaxis(trunk_points(np.moveaxis(pts, 1, 0), self.R, self.p,
+                                       self.T_home[:3, :3], self.T_home[:3, 3]), 0, 1)
+        tor = (self.trunk(pts @ self.R_lo.T + self.p_lo) - rad).min(axis=(-1, -2))
+        raw[..., 3] = tor - req.torso_margin
+        # leg-band (m): every segment capsule to every band in reach (kinematics.interference),
+        # the joint segments a mount holds skipping the ring carrying that mount
         band = np.full((P, N), np.inf)
-        for R, p, r in (self.bands if req.band_margin is not None else ()):
-            d = segment_band_distance((P1 - p) @ R, (Q1 - p) @ R, r.a, r.b, r.thickness,
-                                      r.band_width, reach=rb + 0.02, n_points=self.band_points)
-            band = np.minimum(band, d.min(-1))
-        raw[..., 5] = band - rb - (req.band_margin or 0.0)
+        for R, p, rg, skip in (self.bands if req.band_margin is not None else ()):
+            for s_, rs in enumerate(r):
+                if skip != HELD_NONE and ol.held[s_] == skip:
+                    continue
+                db = segment_band_distance((S0[..., s_, :] - p) @ R, (S1[..., s_, :] - p) @ R, rg.a,
+                                           rg.b, rg.thickness, rg.band_width, reach=rs + 0.02,
+                                           n_points=int(self.seg_band_points[s_]),
+                                           refine=GOLDEN_STEPS) - rs
+                band = np.minimum(band, np.where(empty[..., s_], np.inf, db).min(-1))
+        raw[..., 5] = band - req.band_margin if req.band_margin is not None else np.inf
+        clip_margins(raw, self.exact_floor)             # as the kernel (class docstring)
         # force for the corrective load (N) and force capacity
         J = np.concatenate([u, np.cross(Rb, u)], axis=-1)                       # (P, N, 6, 6)
         JT = np.swapaxes(J, -1, -2)
@@ -270,13 +325,15 @@ class ModuleProblem:
         fcap = np.empty((P, N))
         J = np.empty((P, N, 6, 6))
         det_ok = np.empty((P, N), bool)
+        ol = self.outline.arrays
         _kernel().evaluate_module(
             A, B, self._R, self._p, self._Rq, self._R_home, self._p_home, self._R_lo, self._p_lo,
-            self.frac, _PAIRS, act.L_min, act.L_max, self.trim, act.body_diameter,
+            _PAIRS, act.L_min, act.L_max, ol.anchor, ol.offset, ol.radius, *self.torso_plan,
             req.stroke_margin, req.bend_limit, req.leg_margin, req.torso_margin, act.max_force,
             self.F_allow, self.wrench, self._Kq, self.Kq is not None, *self._kernel_args,
-            raw, tau_max, fcap, J, det_ok)
-        raw[..., 5] = np.inf            # the band check is not enforced on the kernel path
+            req.band_margin is not None, *self._band_args, ol.held, self.seg_band_points,
+            GOLDEN_STEPS, req.band_margin if req.band_margin is not None else 0.0,
+            self.exact_floor, raw, tau_max, fcap, J, det_ok)
         return raw, J, det_ok, tau_max, fcap
 
     @staticmethod

@@ -14,6 +14,11 @@ from ..errors import DesignError
 from ..kinematics.interference import ellipse_signed_distance
 from ..model import CorrectiveLoad, RingSet
 
+#: Default actuator-body to ring-band clearance (m): the print tolerance of the kit (FDM parts
+#: are within ~0.5 mm of the model and the band of a printed ring bows by about as much once
+#: strapped on; 2 mm leaves room for both on each side). docs/anchors.md.
+BAND_MARGIN = 0.002
+
 #: module -> (lower ring level, upper ring level)
 MODULE_RINGS = {"lower": ("pelvic", "mid"), "upper": ("mid", "upper")}
 
@@ -113,12 +118,11 @@ class Requirements:
     bend_limit: largest U-joint bend between leg and joint axis, both ends (rad).
     leg_margin: leg-leg distance >= actuator body diameter + this (m).
     torso_margin: leg-torso clearance >= this (m).
-    band_margin: clearance between an actuator body and any ring's band >= this (m), or None
-        (default): the clearance is computed and reported but not enforced. The body model (a
-        cylinder of the circumscribed body diameter from the clevis, ``joint_extra / 2`` from
-        the joint centre) is too coarse near a leg's own joints, where the real actuator is the
-        narrow clevis or rod: enforced at 2 mm it leaves no feasible layout on the example's
-        short trunk (and halves the planted circles' reach). See docs/anchors.md.
+    band_margin: clearance between an actuator body and any ring's band >= this (m; default
+        :data:`BAND_MARGIN`, 2 mm), or None: computed and reported but not enforced. The body
+        is the actuator's outline (``actuator_body``: U-joints, clevis, housing, rod, rod end,
+        load cell as capsules); the U-joint a mount holds is left out against that mount's own
+        ring (the mount rules' standoff keeps it clear). See docs/anchors.md.
     min_inv_kappa: optional floor on 1/kappa(J_h) at every pose (force transmission; None =
         off, the default). The lexicographic objective buys reach with conditioning (the
         example's upper module ends near 0.07); a floor keeps a full-reach design from going
@@ -133,7 +137,7 @@ class Requirements:
     bend_limit: float = np.deg2rad(40.0)
     leg_margin: float = 0.003
     torso_margin: float = 0.005
-    band_margin: float | None = None
+    band_margin: float | None = BAND_MARGIN
     min_inv_kappa: float | None = None
     keepouts: tuple[KeepOut, ...] = field(default_factory=default_keepouts)
     limits: MountLimits = field(default_factory=MountLimits)

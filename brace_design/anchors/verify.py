@@ -2,8 +2,10 @@
 
 Independent of the optimiser's fast path: every number comes from the kinematics engine
 (``kinematics.metrics.evaluate_module`` for stroke, 1/kappa(J_h), capacities and the force for
-the load; ``kinematics.interference`` for leg-leg distance, leg-torso clearance with 21 points per
-leg, U-joint bend, leg-band clearance with 13 points per band crossing), not from ``anchors.fast``.
+the load; ``kinematics.interference`` for the leg-leg, leg-torso (each outline segment sampled at
+most ``L_max / 20`` apart) and leg-band clearances (segment crossings sampled at most
+``L_max / 12`` apart, then refined) of the actuator outline (``actuator_body.outline_for``), and
+the U-joint bend), not from ``anchors.fast``.
 Reports per-constraint worst margins in SI units, the pose where each is worst, the largest
 verified scale (bisection on the dense set), and the metrics of the design at that scale.
 """
@@ -16,7 +18,8 @@ from typing import Sequence
 import numpy as np
 
 from ..kinematics.fk import characteristic_length as _engine_Lc
-from ..kinematics.interference import (joint_bend_angles, leg_band_clearance, leg_leg_distances,
+from ..actuator_body import outline_for
+from ..kinematics.interference import (joint_bend_angles, leg_band_clearance, leg_leg_clearances,
                                       leg_torso_clearance)
 from ..kinematics.metrics import evaluate_module
 from ..kinematics.stewart import inverse_jacobian_from_state, leg_state
@@ -53,7 +56,7 @@ def characteristic_length(geom: ModuleGeometry) -> float:
 def check_poses(geom: ModuleGeometry, q: np.ndarray, req: Requirements, trunk, wrench: np.ndarray,
                 safety_factor: float, stiffness: np.ndarray | None = None,
                 T_lower_P: np.ndarray | None = None, leg_points: int = 21,
-                bands: Sequence = (), details: bool = True) -> PoseChecks:
+                bands: Sequence = (), details: bool = True, band_points: int = 13) -> PoseChecks:
     """All constraints of one module at displacements q (N, 6) from its home pose, computed by
     the kinematics engine (``kinematics.metrics.evaluate_module``, ``kinematics.interference``).
     T_lower_P: (4, 4) pose of the module's lower ring in the patient frame (the torso surface
@@ -61,8 +64,11 @@ def check_poses(geom: ModuleGeometry, q: np.ndarray, req: Requirements, trunk, w
     patient frame) whose bands the legs must clear (``requirements.bands_near``). Constant load: |tau| is the same for
     +w and -w; with stiffness both signs of the base load are checked. details=False skips what
     only reports read (the band clearance when it is not enforced: ``band`` is None; the leg
-    forces for the base load: ``tau`` is None), for the verification's bisection steps."""
+    forces for the base load: ``tau`` is None), for the verification's bisection steps. The leg
+    body is the actuator's outline (``actuator_body.outline_for``; leg-leg, torso and band
+    clearances of its segment capsules, ``kinematics.interference``)."""
     act = geom.actuator
+    outline = outline_for(act)
     q = np.asarray(q, float)
     T = displaced_pose(geom.T_home, q)
     w0 = np.asarray(wrench, float)
@@ -80,14 +86,16 @@ def check_poses(geom: ModuleGeometry, q: np.ndarray, req: Requirements, trunk, w
     bb, bp = joint_bend_angles(geom, T)
     bend = np.maximum(bb, bp)
     m[:, 1] = req.bend_limit - bend.max(1)
-    m[:, 2] = leg_leg_distances(geom, T).min(1) - (act.body_diameter + req.leg_margin)
+    m[:, 2] = leg_leg_clearances(geom, T, outline).min(1) - req.leg_margin
     dist = req.surface_distance if req.surface_distance is not None else trunk
     T_lo = np.eye(4) if T_lower_P is None else np.asarray(T_lower_P)
-    m[:, 3] = leg_torso_clearance(geom, T, T_lo, dist, n_points=leg_points).min(1) - req.torso_margin
+    m[:, 3] = leg_torso_clearance(geom, T, T_lo, dist, n_points=leg_points,
+                                  outline=outline).min(1) - req.torso_margin
     m[:, 4] = act.max_force / safety_factor - tau_max
     band = None
     if details or req.band_margin is not None:
-        band = leg_band_clearance(geom, T, T_lo, bands).min(1) if len(bands) else np.full(N, np.inf)
+        band = (leg_band_clearance(geom, T, T_lo, bands, n_points=band_points, outline=outline).min(1)
+                if len(bands) else np.full(N, np.inf))
     m[:, 5] = band - req.band_margin if req.band_margin is not None else np.inf
     m[:, 6] = mm.inv_cond - req.min_inv_kappa if req.min_inv_kappa is not None else np.inf
     tau = None

@@ -1,18 +1,30 @@
 """Interference and joint-angle checks over many poses, vectorised.
 
-* leg-leg: minimum distance between the legs' axis segments (segment-segment, exact), compared
-  with the actuator body diameter (two bodies of diameter D touch when their axes are D apart).
-  The last ``trim`` metres at each end of a leg are the universal joint and rod end, not the body,
-  and are left out (default ``joint_extra / 2`` of the actuator at each end).
-* leg-torso: clearance of each leg's body to the torso through a caller-supplied signed-distance
-  callable (the scans stage builds one from a mesh or an SDF grid; kinematics never imports scans).
-* leg-band: clearance of each leg's body to the rings' bands (elliptic annular cylinders: inner
-  ellipse a, b, radial ``thickness`` outwards, height ``band_width``), including the leg's own
-  rings: a body tilted into its ring's band, or a leg passing another ring, is a clash the
-  mounts cannot fix.
+The body model of every leg is its actuator's outline (``actuator_body.ActuatorOutline``: coaxial
+segments -- U-joints, rear clevis, housing, rod that follows the extension, rod end, load cell --
+each of its own radius along its own axial span; ``outline_for(geometry.actuator)`` unless the
+caller passes ``outline``). Every clearance treats a segment as the capsule of its radius around
+its axial span (a cylinder with round end caps: at most one radius conservative at the ends of a
+segment, exact along its side).
+
+* leg-leg: smallest distance between two legs' outlines, segment capsule to segment capsule
+  (:func:`leg_leg_clearances`). :func:`leg_leg_distances` keeps the legacy axis-to-axis distance
+  of the trimmed legs, compared with the body diameter by its callers.
+* leg-torso: clearance of each leg's outline to the torso through a caller-supplied
+  signed-distance callable (the scans stage builds one from a mesh or an SDF grid; kinematics
+  never imports scans), sampled along every segment.
+* leg-band: clearance of each leg's outline to the rings' bands (elliptic annular cylinders:
+  inner ellipse a, b, radial ``thickness`` outwards, height ``band_width``), including the leg's
+  own rings: a body tilted into its ring's band, or a leg passing another ring, is a clash the
+  mounts cannot fix. The U-joint segments a mount holds (``Segment.held_by``) are left out
+  against the ring carrying that mount only: their distance to it is the mount's standoff, which
+  the mount rules size for the clevis.
 * universal-joint bend: angle between each leg and its joint axis at both ends
   (``ModuleGeometry.axis_base`` / ``axis_platform``, in the ring frames; None -> the leg direction
   at the home pose), compared with ``bend_limit``.
+
+Passing ``trim`` (m) instead of an outline selects the legacy model: one cylinder of
+``body_diameter`` between ``trim`` from each joint centre.
 
 Poses are module poses (upper ring frame in lower ring frame), (N, 4, 4) or (N, 6) pose vectors,
 or displacements via :func:`~brace_design.kinematics.taskspace.displaced_pose`.
@@ -26,14 +38,21 @@ from typing import Callable
 
 import numpy as np
 
+from ..actuator_body import HELD_BASE, HELD_PLATFORM, ActuatorOutline, cylinder_outline, outline_for
 from ..model import ModuleGeometry
 from .pose import as_matrix
 from .stewart import leg_state
 
 __all__ = ["LEG_PAIRS", "segment_distance", "leg_segments", "leg_leg_distances",
-           "cross_module_leg_distances",
+           "cross_module_leg_distances", "body_model", "outline_segments", "leg_leg_clearances",
            "leg_torso_clearance", "segment_band_distance", "leg_band_clearance",
-           "joint_bend_angles", "InterferenceReport", "check_interference"]
+           "joint_bend_angles", "InterferenceReport", "check_interference", "GOLDEN_STEPS"]
+
+#: (level of the ring holding the base joints, of the one holding the platform joints) per module
+_HELD_RINGS = {"lower": ("pelvic", "mid"), "upper": ("mid", "upper")}
+#: golden-section steps refining the sampled leg-band minimum (bracket shrinks by 0.618^steps)
+GOLDEN_STEPS = 8
+_GOLD = 0.6180339887498949
 
 #: The 15 unordered leg pairs (i, j), i < j, in the order of the distance columns.
 LEG_PAIRS: tuple[tuple[int, int], ...] = tuple(itertools.combinations(range(6), 2))
@@ -81,6 +100,48 @@ def leg_segments(geometry: ModuleGeometry, T: np.ndarray, trim: float | None = N
     return A + t * s.u, A + s.l - t * s.u
 
 
+def body_model(geometry: ModuleGeometry, outline: ActuatorOutline | None = None,
+               trim: float | None = None) -> ActuatorOutline:
+    """The body model the checks use: ``outline`` if given, else the legacy cylinder when
+    ``trim`` is given, else the actuator's outline (``actuator_body.outline_for``)."""
+    if outline is not None:
+        return outline
+    if trim is not None:
+        return cylinder_outline(geometry.actuator, trim)
+    return outline_for(geometry.actuator)
+
+
+def outline_segments(outline: ActuatorOutline, A: np.ndarray, u: np.ndarray, L: np.ndarray):
+    """Axis ends of every outline segment of legs from A along unit u with length L:
+    A, u (..., 3), L (...) -> (S0, S1 (..., S, 3) m, empty (..., S) bool: segments a short leg
+    squeezes to zero length, which have no body)."""
+    t0, t1, _ = outline.stations(L)
+    S0 = A[..., None, :] + t0[..., None] * u[..., None, :]
+    S1 = A[..., None, :] + t1[..., None] * u[..., None, :]
+    return S0, S1, (t1 - t0) <= 0
+
+
+def _leg_axes(geometry: ModuleGeometry, T: np.ndarray):
+    """(A (N, 6, 3), u (N, 6, 3), L (N, 6)) joint centres, unit directions and lengths."""
+    s = leg_state(geometry.p_base, geometry.p_platform, as_matrix(T))
+    return np.broadcast_to(geometry.p_base, s.l.shape), s.u, s.L
+
+
+def leg_leg_clearances(geometry: ModuleGeometry, T: np.ndarray,
+                       outline: ActuatorOutline | None = None) -> np.ndarray:
+    """(N, 15) smallest distance (m, < 0 = overlap) between the outlines of the leg pairs
+    :data:`LEG_PAIRS`: over every pair of segments, axis segment distance minus both radii."""
+    o = body_model(geometry, outline)
+    A, u, L = _leg_axes(geometry, T)
+    S0, S1, empty = outline_segments(o, A, u, L)                         # (N, 6, S, 3)
+    r = o.arrays.radius
+    i, j = np.array(LEG_PAIRS).T
+    d = segment_distance(S0[:, i, :, None], S1[:, i, :, None], S0[:, j, None, :], S1[:, j, None, :])
+    d = d - r[:, None] - r[None, :]                                        # (N, 15, S, S)
+    d = np.where(empty[:, i, :, None] | empty[:, j, None, :], np.inf, d)
+    return d.min(axis=(-1, -2))
+
+
 def leg_leg_distances(geometry: ModuleGeometry, T: np.ndarray, trim: float | None = None) -> np.ndarray:
     """(N, 15) axis-to-axis minimum distances (m) of the leg pairs :data:`LEG_PAIRS`."""
     S, E = leg_segments(geometry, T, trim)
@@ -114,51 +175,29 @@ def cross_module_leg_distances(lower: ModuleGeometry, upper: ModuleGeometry, T_l
     return flat.min(-1), np.stack([k // 6, k % 6], axis=-1)
 
 
-def trunk_points(X: np.ndarray, R: np.ndarray, p: np.ndarray, R_home: np.ndarray,
-                 p_home: np.ndarray, iterations: int = 3) -> np.ndarray:
-    """Where points X (N, ..., 3) of the lower ring frame lie on the trunk *at home*, when the
-    module is at poses (R (N, 3, 3), p (N, 3): upper ring in the lower ring frame) and the trunk
-    between the rings follows them: the rings are strapped to the patient, so a trunk section
-    at height z moves by the fraction ``t = clip(z / p_home_z, 0, 1)`` of what a point fixed to
-    the upper ring there would move, ``d(x) = p + R R_home^T (x - p_home) - x`` (t = 0 at the
-    lower ring, 1 at the upper). A leg point X lies on the trunk's home-pose point x with
-    ``x + t(x) d(x) = X``, solved by ``iterations`` fixed-point steps from x = X (the map is a
-    small perturbation of the identity; measured residuals after 3 steps: 0.15 mm at 10 deg of
-    axial rotation, 0.95 mm with every axis at its default amplitude at once, 0 for a shift). The static scan is then queried at x. R_home (3, 3), p_home (3,) the home
-    pose. Returns (N, ..., 3)."""
-    X = np.asarray(X, float)
-    R = np.asarray(R, float)
-    extra = X.ndim - 2
-    Rq = R @ np.asarray(R_home, float).T                                # (N, 3, 3)
-    Rq = Rq.reshape(Rq.shape[:1] + (1,) * extra + (3, 3))
-    pp = np.asarray(p, float).reshape((len(R),) + (1,) * extra + (3,))
-    p0 = np.asarray(p_home, float)
-    zh = max(float(p0[2]), 1e-9)
-    x = X
-    for _ in range(iterations):
-        d = pp + np.einsum("...ij,...j->...i", Rq, x - p0) - x
-        t = np.clip(x[..., 2:3] / zh, 0.0, 1.0)
-        x = X - t * d
-    return x
-
-
 def leg_torso_clearance(geometry: ModuleGeometry, T: np.ndarray, T_P_lower: np.ndarray,
                         surface_distance: Callable[[np.ndarray], np.ndarray],
-                        n_points: int = 9, trim: float | None = None) -> np.ndarray:
-    """(N, 6) smallest clearance (m) between each leg's body surface and the torso.
+                        n_points: int = 9, trim: float | None = None,
+                        outline: ActuatorOutline | None = None) -> np.ndarray:
+    """(N, 6) smallest clearance (m) between each leg's body and the torso.
 
     T: module poses (N, 4, 4) or (N, 6). T_P_lower: (4, 4) the module's lower ring frame in the
     patient frame. surface_distance: callable mapping (M, 3) points in the patient frame (m) to
-    (M,) signed distances to the torso surface (m, > 0 outside the body). Each body segment is
-    sampled at ``n_points`` points; the clearance is the distance minus the body radius. (The
-    sampled minimum can miss a sharper bump between points; the leg is a straight segment, so
-    for a smooth surface the error is second order in the spacing.) The trunk between the rings
-    follows them (:func:`trunk_points`): the distance is taken to the trunk as it is at that
-    pose, not to the scan frozen at home."""
+    (M,) signed distances to the torso surface (m, > 0 outside the body). Each outline segment
+    (:func:`body_model`) is sampled along its axis at points at most ``L_max / (n_points - 1)``
+    apart (both ends always, a station two segments share once with the larger radius:
+    ``ActuatorOutline.sample_plan``); the clearance at a point is the distance minus the radius.
+    The trunk between the rings follows them (:func:`trunk_points`): the distance is taken to
+    the trunk as it is at that pose, not to the scan frozen at home. (The sampled minimum can miss a sharper bump between points; the axis is straight,
+    so for a smooth surface the error is second order in the spacing.)"""
     T = as_matrix(T)
-    S, E = leg_segments(geometry, T, trim)
-    t = np.linspace(0.0, 1.0, n_points)
-    pts = S[..., None, :] + t[:, None] * (E - S)[..., None, :]        # (N, 6, n, 3)
+    o = body_model(geometry, outline, trim)
+    A, u, L = _leg_axes(geometry, T)
+    t0, t1, _ = o.stations(L)                                             # (N, 6, S)
+    seg, frac, rad = o.sample_plan(geometry.actuator.L_max,
+                                   geometry.actuator.L_max / max(n_points - 1, 1))
+    ts = t0[..., seg] + frac * (t1 - t0)[..., seg]                        # (N, 6, M)
+    pts = A[..., None, :] + ts[..., None] * u[..., None, :]
     Th = np.asarray(geometry.T_home, float)
     pts = trunk_points(pts, T[:, :3, :3], T[:, :3, 3], Th[:3, :3], Th[:3, 3])
     Tp = np.asarray(T_P_lower, float)
@@ -166,7 +205,7 @@ def leg_torso_clearance(geometry: ModuleGeometry, T: np.ndarray, T_P_lower: np.n
     d = np.asarray(surface_distance(P.reshape(-1, 3)), float).reshape(P.shape[:-1])
     if not np.all(np.isfinite(d)):
         raise ValueError("surface_distance returned NaN or inf; check the torso surface")
-    return d.min(axis=-1) - geometry.actuator.body_diameter / 2
+    return (d - rad).min(axis=-1)
 
 
 def ellipse_signed_distance(x: np.ndarray, y: np.ndarray, a: float, b: float) -> np.ndarray:
@@ -179,15 +218,32 @@ def ellipse_signed_distance(x: np.ndarray, y: np.ndarray, a: float, b: float) ->
     return (rho - 1.0) / g
 
 
+def band_point_distance(P: np.ndarray, a: float, b: float, thickness: float,
+                        band_width: float) -> np.ndarray:
+    """Distance (m, 0 inside) from points P (..., 3) in the *ring* frame to the band solid
+    (between the inner ellipse (a, b) and (a + thickness, b + thickness), ``|z| <= band_width
+    / 2``), with the first-order ellipse distance radially."""
+    x, y, z = P[..., 0], P[..., 1], P[..., 2]
+    r_out = ellipse_signed_distance(x, y, a + thickness, b + thickness)
+    r_in = ellipse_signed_distance(x, y, a, b)
+    h = np.where(r_out > 0, r_out, np.where(r_in < 0, -r_in, 0.0))      # radial excess
+    v = np.maximum(np.abs(z) - band_width / 2, 0.0)                       # vertical excess
+    return np.sqrt(h * h + v * v)
+
+
 def segment_band_distance(S: np.ndarray, E: np.ndarray, a: float, b: float, thickness: float,
-                          band_width: float, reach: float, n_points: int = 7) -> np.ndarray:
+                          band_width: float, reach: float, n_points: int = 7,
+                          refine: int = 0) -> np.ndarray:
     """Distance (m) from segments S-E (..., 3), in the *ring* frame, to the ring's band: the solid
     between the inner ellipse (a, b) and the outer one (a + thickness, b + thickness), for
     ``|z| <= band_width / 2``. Returns (...); 0 where the segment enters the band.
 
     Only the part of the segment within ``reach`` of the band's height range can be closer than
-    ``reach``; it is sampled at ``n_points`` points. Segments farther away get their vertical gap
-    (a lower bound, > reach). Radial distances are the first-order ellipse distance."""
+    ``reach``; it is sampled at ``n_points`` points, and where the sampled minimum is below
+    ``reach`` it is refined by ``refine`` golden-section steps between the best sample's
+    neighbours (the kernel ``anchors.kernel`` does the same steps). Segments farther away get
+    their vertical gap (a lower bound, > reach). Radial distances are the first-order ellipse
+    distance (:func:`band_point_distance`)."""
     S, E = np.asarray(S, float), np.asarray(E, float)
     hw = band_width / 2
     zS, dz = S[..., 2], E[..., 2] - S[..., 2]
@@ -200,33 +256,70 @@ def segment_band_distance(S: np.ndarray, E: np.ndarray, a: float, b: float, thic
     near = np.where(flat, np.abs(zS) <= hw + reach, hi > lo)
     t = np.linspace(0.0, 1.0, n_points)
     s = lo[..., None] + (hi - lo)[..., None] * t                         # (..., n)
-    P = S[..., None, :] + s[..., None] * (E - S)[..., None, :]            # (..., n, 3)
-    x, y, z = P[..., 0], P[..., 1], P[..., 2]
-    r_out = ellipse_signed_distance(x, y, a + thickness, b + thickness)
-    r_in = ellipse_signed_distance(x, y, a, b)
-    h = np.where(r_out > 0, r_out, np.where(r_in < 0, -r_in, 0.0))      # radial excess
-    v = np.maximum(np.abs(z) - hw, 0.0)                                   # vertical excess
-    d = np.sqrt(h * h + v * v).min(axis=-1)
+    D = E - S
+
+    def f(sv):
+        return band_point_distance(S + sv[..., None] * D, a, b, thickness, band_width)
+
+    dn = band_point_distance(S[..., None, :] + s[..., None] * D[..., None, :], a, b, thickness,
+                             band_width)                                  # (..., n)
+    d = dn.min(axis=-1)
+    if refine > 0 and n_points > 1:
+        k = dn.argmin(axis=-1)
+        x_lo = np.take_along_axis(s, np.maximum(k - 1, 0)[..., None], -1)[..., 0]
+        x_hi = np.take_along_axis(s, np.minimum(k + 1, n_points - 1)[..., None], -1)[..., 0]
+        x1 = x_hi - _GOLD * (x_hi - x_lo)
+        x2 = x_lo + _GOLD * (x_hi - x_lo)
+        f1, f2 = f(x1), f(x2)
+        for _ in range(refine):
+            left = f1 < f2                 # the minimum is in [x_lo, x2]
+            x_hi = np.where(left, x2, x_hi)
+            x_lo = np.where(left, x_lo, x1)
+            n1 = np.where(left, x_hi - _GOLD * (x_hi - x_lo), x2)
+            n2 = np.where(left, x1, x_lo + _GOLD * (x_hi - x_lo))
+            fn = f(np.where(left, n1, n2))
+            f1, f2 = np.where(left, fn, f2), np.where(left, f1, fn)
+            x1, x2 = n1, n2
+        d = np.where(d < reach, np.minimum(d, np.minimum(f1, f2)), d)
     gap = np.minimum(np.abs(zS), np.abs(E[..., 2])) - hw
     return np.where(near, d, gap)
 
 
 def leg_band_clearance(geometry: ModuleGeometry, T: np.ndarray, T_P_lower: np.ndarray, rings,
-                       n_points: int = 13, trim: float | None = None) -> np.ndarray:
-    """(N, 6) smallest clearance (m) between each leg's body surface and the bands of ``rings``
-    (an iterable of ``model.Ring``, patient frame). T: module poses (N, 4, 4) or (N, 6);
-    T_P_lower: (4, 4) the module's lower ring frame in the patient frame."""
-    S, E = leg_segments(geometry, T, trim)
+                       n_points: int = 13, trim: float | None = None,
+                       outline: ActuatorOutline | None = None,
+                       held_rings: tuple[str | None, str | None] | None = None) -> np.ndarray:
+    """(N, 6) smallest clearance (m) between each leg's body (:func:`body_model`) and the bands of
+    ``rings`` (an iterable of ``model.Ring``, patient frame). T: module poses (N, 4, 4) or (N, 6);
+    T_P_lower: (4, 4) the module's lower ring frame in the patient frame. Each segment's capsule
+    is checked against each band (its crossing sampled at most ``L_max / (n_points - 1)`` apart,
+    then :data:`GOLDEN_STEPS` refinement steps) except the joint segments a mount holds against the ring carrying that
+    mount: held_rings = (level of the ring holding the base joints, of the platform joints),
+    default from the module's name (``lower``: pelvic, mid; ``upper``: mid, upper)."""
+    o = body_model(geometry, outline, trim)
+    A, u, L = _leg_axes(geometry, T)
+    S0, S1, empty = outline_segments(o, A, u, L)                          # (N, 6, S, 3)
     Tp = np.asarray(T_P_lower, float)
-    S_P = S @ Tp[:3, :3].T + Tp[:3, 3]
-    E_P = E @ Tp[:3, :3].T + Tp[:3, 3]
-    r = geometry.actuator.body_diameter / 2
-    out = np.full(S.shape[:-1], np.inf)
+    S_P = S0 @ Tp[:3, :3].T + Tp[:3, 3]
+    E_P = S1 @ Tp[:3, :3].T + Tp[:3, 3]
+    held_at = held_rings if held_rings is not None else _HELD_RINGS.get(geometry.name, (None, None))
+    ar = o.arrays
+    n_seg = o.points_per_segment(geometry.actuator.L_max, geometry.actuator.L_max / max(n_points - 1, 1))
+    out = np.full(L.shape, np.inf)
     for ring in rings:
         R, p = np.asarray(ring.R_PR), np.asarray(ring.p_PR)
-        d = segment_band_distance((S_P - p) @ R, (E_P - p) @ R, ring.a, ring.b, ring.thickness,
-                                  ring.band_width, reach=r + 0.02, n_points=n_points)
-        out = np.minimum(out, d - r)
+        skip = np.zeros(len(ar.radius), bool)
+        if ring.level == held_at[0]:
+            skip |= ar.held == HELD_BASE
+        if ring.level == held_at[1]:
+            skip |= ar.held == HELD_PLATFORM
+        for s_, r in enumerate(ar.radius):
+            if skip[s_]:
+                continue
+            d = segment_band_distance((S_P[..., s_, :] - p) @ R, (E_P[..., s_, :] - p) @ R, ring.a,
+                                      ring.b, ring.thickness, ring.band_width, reach=r + 0.02,
+                                      n_points=int(n_seg[s_]), refine=GOLDEN_STEPS)
+            out = np.minimum(out, np.where(empty[..., s_], np.inf, d - r))
     return out
 
 
@@ -259,8 +352,9 @@ def joint_bend_angles(geometry: ModuleGeometry, T: np.ndarray) -> tuple[np.ndarr
 class InterferenceReport:
     """Interference over N poses. Distances in m, angles in rad.
 
-    leg_leg: (N, 15) axis distances of :data:`LEG_PAIRS`; leg_leg_margin: (N,) min distance minus
-    body diameter (< 0 = bodies collide). bend_base, bend_platform: (N, 6); bend_margin: (N,)
+    leg_leg: (N, 15) axis distances of :data:`LEG_PAIRS` (trimmed legs); leg_leg_clearance:
+    (N, 15) body-to-body distances of the same pairs (:func:`leg_leg_clearances`, the outline
+    unless ``trim`` is given); leg_leg_margin: (N,) the smallest of them (< 0 = bodies collide). bend_base, bend_platform: (N, 6); bend_margin: (N,)
     ``bend_limit - max bend``. torso: (N, 6) leg-torso clearance or None; torso_margin: (N,) min
     torso clearance minus the requested margin, or None. Summaries: min_* over the poses.
     """
@@ -275,6 +369,7 @@ class InterferenceReport:
     min_leg_leg_margin: float
     min_bend_margin: float
     min_torso_margin: float
+    leg_leg_clearance: np.ndarray | None = None
 
 
 def check_interference(geometry: ModuleGeometry, T: np.ndarray, *, trim: float | None = None,
@@ -289,7 +384,8 @@ def check_interference(geometry: ModuleGeometry, T: np.ndarray, *, trim: float |
     if not np.all(np.isfinite(T)):
         raise ValueError("poses contain NaN or inf")
     ll = leg_leg_distances(geometry, T, trim)
-    llm = ll.min(axis=-1) - geometry.actuator.body_diameter
+    llc = leg_leg_clearances(geometry, T, body_model(geometry, None, trim))
+    llm = llc.min(axis=-1)
     bb, bp = joint_bend_angles(geometry, T)
     bm = geometry.bend_limit - np.maximum(bb.max(-1), bp.max(-1))
     tor = tm = None
@@ -299,4 +395,4 @@ def check_interference(geometry: ModuleGeometry, T: np.ndarray, *, trim: float |
         tor = leg_torso_clearance(geometry, T, T_P_lower, surface_distance, trim=trim)
         tm = tor.min(-1) - torso_margin
     return InterferenceReport(ll, llm, bb, bp, bm, tor, tm, float(llm.min()), float(bm.min()),
-                              float(tm.min()) if tm is not None else float("inf"))
+                              float(tm.min()) if tm is not None else float("inf"), llc)

@@ -1,15 +1,18 @@
 """The compiled kernel (anchors/kernel.py) against the numpy path it replaces and against the
-kinematics engine: same margins, Jacobians, statics and force capacities to rounding, for both
-trunk models it knows, with a stiffness load, on infeasible layouts and at a singular pose."""
+kinematics engine: same margins (the actuator outline's leg-leg, torso and band clearances
+included), Jacobians, statics and force capacities to rounding, for both trunk models it knows,
+with a stiffness load, on infeasible layouts and at a singular pose."""
+import functools
+
 import numpy as np
 import pytest
 
 from brace_design.actuators import get_actuator
-from brace_design.anchors.fast import ModuleProblem
+from brace_design.anchors.fast import ModuleProblem, clip_margins
 from brace_design.anchors.layout import Layout, LayoutOptions
 from brace_design.anchors.optimise import _encode_design, baseline_for, build_design
 from brace_design.anchors.requirements import (MODULE_RINGS, Requirements, RingSurrogate,
-                                               module_wrenches, trunk_distance)
+                                               bands_near, module_wrenches, trunk_distance)
 from brace_design.anchors.verify import check_poses
 from brace_design.examples import girl_158_rings
 from brace_design.model import CorrectiveLoad, TaskSpace
@@ -33,17 +36,33 @@ def _grid_field(spacing=0.004, shrink=0.03) -> TrunkDistanceField:
     return TrunkDistanceField(values=sur(G).astype(np.float32), origin=lo, spacing=spacing)
 
 
-def _layouts(n_near=6, n_random=10, seed=3):
-    """Design vectors near the tuned baseline (mostly feasible) and uniform in the bounds (mostly
-    not), so both sides of every constraint are compared."""
+@functools.lru_cache(maxsize=1)
+def _baseline_x0() -> np.ndarray:
+    """The tuned baseline's design vector (shared by the tests: the grid search takes seconds)."""
+    lay = Layout(RINGS, LayoutOptions(), Requirements())
+    bd, _ = baseline_for(RINGS, ACTS, TASKS, CorrectiveLoad(), Requirements(band_margin=None))
+    return _encode_design(lay, bd)
+
+
+def _layouts(n_near=6, n_random=10, seed=3, n_band=0):
+    """Design vectors near the tuned baseline (tuned without the band check: mostly feasible
+    otherwise) and uniform in the bounds (mostly not), so both sides of every constraint are
+    compared; plus the ``n_band`` of 500 uniform layouts whose lower module clears the ring
+    bands best (few layouts do: a leg beside a band needs the housing radius of standoff)."""
     rng = np.random.default_rng(seed)
     lay = Layout(RINGS, LayoutOptions(), Requirements())
-    bd, _ = baseline_for(RINGS, ACTS, TASKS, CorrectiveLoad(), Requirements())
-    x0 = _encode_design(lay, bd)
+    x0 = _baseline_x0()
     span = lay.upper_bounds - lay.lower_bounds
     near = np.clip(x0 + rng.normal(0, 0.05, (n_near, lay.dim)) * span, lay.lower_bounds, lay.upper_bounds)
     far = rng.uniform(lay.lower_bounds, lay.upper_bounds, (n_random, lay.dim))
-    return lay, np.concatenate([near, far])
+    out = [near, far]
+    if n_band:
+        pool = rng.uniform(lay.lower_bounds, lay.upper_bounds, (500, lay.dim))
+        w = module_wrenches(RINGS, CorrectiveLoad())["lower"]
+        prob = ModuleProblem(RINGS, "lower", ACT, TaskSpace(), w, Requirements(), trunk_distance(RINGS))
+        band = prob._raw_kernel(*lay.decode(pool).anchors["lower"])[0][..., 5].max(1)
+        out.append(pool[np.argsort(band)[-n_band:]])
+    return lay, np.concatenate(out)
 
 
 def _compare(prob: ModuleProblem, A, B):
@@ -53,7 +72,7 @@ def _compare(prob: ModuleProblem, A, B):
     # stroke, bend, leg-leg, torso: the same formulas in double precision (bend: arccos near 0
     # turns a 1e-16 rounding of the cosine into ~2e-8 rad; the torso grid holds float32, which
     # scipy's interpolation returns as float32: ~1e-9 m)
-    for k, atol in ((0, 1e-12), (1, 1e-7), (2, 1e-12), (3, 2e-8)):
+    for k, atol in ((0, 1e-12), (1, 1e-7), (2, 1e-12), (3, 2e-8), (5, 1e-9)):
         assert np.allclose(raw_k[..., k], raw_n[..., k], rtol=0, atol=atol), k
     assert np.allclose(J_k, J_n, rtol=0, atol=1e-12)
     ok = ok_n
@@ -61,18 +80,17 @@ def _compare(prob: ModuleProblem, A, B):
     assert np.allclose(tau_k[ok], tau_n[ok], rtol=1e-7, atol=1e-9)
     assert np.allclose(cap_k[ok], cap_n[ok], rtol=1e-7, atol=1e-9)
     assert np.isinf(tau_k[~ok]).all() and (cap_k[~ok] == 0).all()
-    assert np.isinf(raw_k[..., 5]).all() and np.isinf(raw_n[..., 5]).all()   # band not enforced
     return raw_k
 
 
 @pytest.mark.parametrize("trunk_kind", ["grid", "rings"])
 def test_kernel_matches_the_numpy_path(trunk_kind):
     trunk = _grid_field() if trunk_kind == "grid" else trunk_distance(RINGS)
-    lay, X = _layouts()
+    lay, X = _layouts(n_band=3)
     dec = lay.decode(X)
     load = CorrectiveLoad(stiffness=np.diag([300.0, 300, 200, 5, 5, 5]))
     w = module_wrenches(RINGS, load)
-    sides = np.zeros((2, 5), bool)      # (passes, fails) seen per constraint
+    sides = np.zeros((2, 6), bool)      # (passes, fails) seen per constraint
     for m in ("lower", "upper"):
         # no torso margin: these layouts sit within 5 mm of the trunk at their centre, and with
         # the trunk following the rings no displaced pose takes them further away, so at the
@@ -82,8 +100,8 @@ def test_kernel_matches_the_numpy_path(trunk_kind):
         assert prob.path == "kernel"
         A, B = dec.anchors[m]
         raw = _compare(prob, A, B)
-        sides[0] |= (raw[..., :5] >= 0).any(axis=(0, 1))
-        sides[1] |= (raw[..., :5] < 0).any(axis=(0, 1))
+        sides[0] |= (raw[..., :6] >= 0).any(axis=(0, 1))
+        sides[1] |= (raw[..., :6] < 0).any(axis=(0, 1))
     # the comparison covered both sides of every constraint
     assert sides.all(), sides
 
@@ -105,10 +123,14 @@ def test_kernel_path_agrees_with_the_kinematics_engine():
             A, B = lay.decode(x[None]).anchors[m]
             r = prob.evaluate(A, B)
             ch = check_poses(d.module(m), prob.q, req, field, w[m], load.safety_factor,
-                             T_lower_P=RINGS[MODULE_RINGS[m][0]].T_PR)
+                             T_lower_P=RINGS[MODULE_RINGS[m][0]].T_PR, band_points=7,
+                             bands=bands_near(RINGS, m, req.limits))
+            want = clip_margins(ch.margins.copy(), prob.exact_floor)
             for k in (0, 1, 2, 4):
-                assert np.allclose(r.raw[0, :, k], ch.margins[:, k], rtol=1e-6, atol=1e-7), k
-            assert np.allclose(r.raw[0, :, 3], ch.margins[:, 3], atol=1e-8)
+                assert np.allclose(r.raw[0, :, k], want[:, k], rtol=1e-6, atol=1e-7), k
+            assert np.allclose(r.raw[0, :, 3], want[:, 3], atol=1e-8)
+            # band: the same sampling and refinement; bands from the patient frame there
+            assert np.allclose(r.raw[0, :, 5], want[:, 5], atol=1e-8)
             assert np.allclose(r.raw[0, :, 6], ch.margins[:, 6], atol=1e-8)
             assert np.allclose(r.force_cap[0], ch.force_cap, rtol=1e-6)
 
@@ -135,8 +157,10 @@ def test_numpy_path_runs_where_the_kernel_cannot():
     assert isinstance(sur, RingSurrogate)
     custom = ModuleProblem(RINGS, "lower", ACT, TaskSpace(), w, Requirements(), lambda p: sur(p))
     assert custom.path == "numpy"
-    band = ModuleProblem(RINGS, "lower", ACT, TaskSpace(), w, Requirements(band_margin=0.002), sur)
-    assert band.path == "numpy"
+    # the band check runs in the kernel, enforced or not
+    for margin in (None, 0.002):
+        band = ModuleProblem(RINGS, "lower", ACT, TaskSpace(), w, Requirements(band_margin=margin), sur)
+        assert band.path == "kernel"
 
 
 def test_search_cross_module_clearance_matches_the_engine():

@@ -131,6 +131,7 @@ def test_fast_path_agrees_with_the_kinematics_engine():
             prob = ModuleProblem(RINGS, m, ACT, TaskSpace(), w[m], req, trunk, leg_points=21,
                                  band_points=13) \
                 .with_safety(load.safety_factor)
+            prob.exact_floor = np.inf           # no clipping: every column exact
             A, B = lay.decode(x[None]).anchors[m]
             r = prob.evaluate(A, B)
             g = d.module(m)
@@ -143,10 +144,10 @@ def test_fast_path_agrees_with_the_kinematics_engine():
             # stroke, bend, leg-leg, force: same formulas, so equal to rounding
             for k in (0, 1, 2, 4):
                 assert np.allclose(r.raw[0, :, k], ch.margins[:, k], rtol=1e-6, atol=1e-7), k
-            # torso: same points (21 per leg) -> equal
+            # torso: same points along the outline (sample_plan at L_max / 20) -> equal
             assert np.allclose(r.raw[0, :, 3], ch.margins[:, 3], atol=1e-9)
-            # leg-band: same kernel on the same 13 points per crossing, but the engine's own
-            # leg segments and frames -> equal to rounding
+            # leg-band: same sampling and golden-section steps per outline segment, but the
+            # engine's own leg segments and frames -> equal to rounding
             assert np.allclose(r.raw[0, :, 5], ch.margins[:, 5], atol=1e-9)
             assert np.isfinite(ch.margins[:, 5]).all()
             # conditioning floor: the same 1/kappa on both paths
