@@ -91,6 +91,19 @@ class ActuatorOutline:
             a.setflags(write=False)
         return out
 
+    def without_held(self, held_by: str) -> "ActuatorOutline":
+        """This outline less the joint segments the mount at ``held_by`` (``"base"`` /
+        ``"platform"``) holds: the body to compare with the ring carrying that mount."""
+        return ActuatorOutline(self.name, tuple(s for s in self.segments if s.held_by != held_by),
+                               self.source, self.assumed)
+
+    def describe(self) -> str:
+        """One line for reports: what the body model is made of."""
+        if len(self.segments) == 1:
+            return self.source
+        parts = ", ".join(f"{s.name} {2 * s.radius * 1e3:.0f} mm" for s in self.segments)
+        return f"the {self.name} outline ({parts} diameter)"
+
     def sample_plan(self, L_max: float, spacing: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Points along the leg axis for the torso check: (seg (M,) int64, frac (M,), radius
         (M,) m), the point ``t0 + frac (t1 - t0)`` of segment ``seg`` with the clearance taken
@@ -348,7 +361,8 @@ class KitClearance:
     ring part (< 0 = they intersect: minus the depth), ``ring_part`` and ``ring_leg`` where it
     occurs; ``mount_m``, ``mount_part``, ``mount_leg`` the same for the mounts not carrying that
     leg. Distances are capped at the search length (nothing closer). ``poses``: how many poses
-    were checked; ``outline_source`` and ``assumed`` of the outline used."""
+    were checked, ``scale``: the task-space scale they were taken at (the module's reached
+    scale); ``outline_source`` and ``assumed`` of the outline used."""
 
     module: str
     ring_m: float
@@ -360,15 +374,24 @@ class KitClearance:
     poses: int
     outline_source: str
     assumed: tuple[str, ...]
+    scale: float = 1.0
+
+    @property
+    def min_m(self) -> float:
+        return min(self.ring_m, self.mount_m)
 
 
 def kit_clearances(design: BraceDesign, parts, n_poses: int = 6, search: float = 0.03,
                    seed: int = 0) -> dict[str, KitClearance]:
     """Measure the actuator-ring clearance on the exported parts: for each module, at its home
-    pose and ``n_poses`` task-space boundary poses, the manifold distance (``min_gap``, up to
-    ``search`` m) between each leg's outline solid and every printed ring part and every mount
-    not carrying that leg (a leg's own mounts hold its joints). Patient frame. ``parts``: the
-    ``PartSet`` of ``design``. Returns {module: KitClearance}."""
+    pose and ``n_poses`` task-space boundary poses at the module's reached scale
+    (``design.metrics["<module>.scale"]``, 1 without it), the manifold distance (``min_gap``, up
+    to ``search`` m) between each leg's outline solid and every printed ring part and every
+    mount not carrying that leg. What is left out, as in the search: a leg's own mounts (they
+    hold its joints), and against the ring parts of the ring that carries a leg end's mount,
+    the U-joint segment that mount holds (``Segment.held_by``: its clearance is the mount's
+    standoff). Patient frame. ``parts``: the ``PartSet`` of ``design``. Returns
+    {module: KitClearance}."""
     from .kinematics.stewart import leg_state
     from .kinematics.taskspace import displaced_pose, sample_task_space
     from .parts.geometry import placed
@@ -376,17 +399,25 @@ def kit_clearances(design: BraceDesign, parts, n_poses: int = 6, search: float =
     solids = []
     for p in parts.parts:
         sol = placed(p.solid, p.T_PR)
-        solids.append((p.name, p.kind, sol, {(s.module, s.leg) for s in p.seats},
+        solids.append((p.name, p.kind, p.ring, sol,
+                       {(s.module, s.leg) for s in p.seats},
                        np.asarray(sol.bounding_box()).reshape(2, 3)))
+    metrics = design.metrics if isinstance(getattr(design, "metrics", None), dict) else {}
+    held_levels = {"lower": ("pelvic", "mid"), "upper": ("mid", "upper")}
     out = {}
     for name in ("lower", "upper"):
         mod = design.module(name)
-        lo = design.rings[{"lower": "pelvic", "upper": "mid"}[name]]
+        lvl_base, lvl_plat = held_levels[name]
+        lo = design.rings[lvl_base]
         outline = outline_for(mod.actuator)
+        by_level = {lvl_base: outline.without_held("base"), lvl_plat: outline.without_held("platform")}
+        sc = float(np.clip(metrics.get(f"{name}.scale", 1.0), 0.0, 1.0))
         T = mod.T_home[None]
-        if n_poses > 0:
-            q = sample_task_space(design.task(name), n_boundary=n_poses, n_interior=0, seed=seed)
-            T = np.concatenate([T, displaced_pose(mod.T_home, q[:n_poses])])
+        task = design.task(name)
+        if n_poses > 0 and sc > 0:
+            q = sample_task_space(task, n_boundary=n_poses, n_interior=0, seed=seed)[:n_poses]
+            c = np.asarray(task.centre, float)
+            T = np.concatenate([T, displaced_pose(mod.T_home, c + sc * (q - c))])
         s = leg_state(mod.p_base, mod.p_platform, T)
         A_L = np.broadcast_to(mod.p_base, s.l.shape)
         B_L = A_L + s.l
@@ -396,18 +427,23 @@ def kit_clearances(design: BraceDesign, parts, n_poses: int = 6, search: float =
             for i in range(6):
                 A = T_PL[:3, :3] @ A_L[k, i] + T_PL[:3, 3]
                 B = T_PL[:3, :3] @ B_L[k, i] + T_PL[:3, 3]
-                body = body_manifold(outline, A, B)
-                bb = np.asarray(body.bounding_box()).reshape(2, 3)
-                for pname, kind, solid, legs, pb in solids:
+                bodies = {}
+                for pname, kind, level, solid, legs, pb in solids:
                     if (name, i) in legs:
                         continue
+                    o = by_level.get(level, outline) if kind == "ring" else outline
+                    if o not in bodies:
+                        body = body_manifold(o, A, B)
+                        bodies[o] = (body, np.asarray(body.bounding_box()).reshape(2, 3))
+                    body, bb = bodies[o]
                     gap_box = np.linalg.norm(np.maximum(np.maximum(pb[0] - bb[1], bb[0] - pb[1]), 0))
-                    if gap_box >= best[kind][0]:
+                    if gap_box >= best[kind][0] and gap_box > 0:
                         continue             # its bounding box is farther than the closest so far
-                    g = solid_clearance(outline, A, B, solid, search, body)
+                                             # (boxes that touch may still hold a deeper overlap)
+                    g = solid_clearance(o, A, B, solid, search, body)
                     if g < best[kind][0]:
                         best[kind] = (g, pname, i)
         out[name] = KitClearance(name, float(best["ring"][0]), best["ring"][1],
                                  int(best["ring"][2]), float(best["mount"][0]), best["mount"][1],
-                                 int(best["mount"][2]), len(T), outline.source, outline.assumed)
+                                 int(best["mount"][2]), len(T), outline.source, outline.assumed, sc)
     return out

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..kinematics.fk import characteristic_length as _engine_Lc
 from ..actuator_body import outline_for
-from ..kinematics.interference import (joint_bend_angles, leg_band_clearance, leg_leg_clearances,
+from ..kinematics.interference import (joint_bend_angles, leg_band_clearance, leg_leg_min_clearance,
                                       leg_torso_clearance)
 from ..kinematics.metrics import evaluate_module
 from ..kinematics.stewart import inverse_jacobian_from_state, leg_state
@@ -86,7 +86,7 @@ def check_poses(geom: ModuleGeometry, q: np.ndarray, req: Requirements, trunk, w
     bb, bp = joint_bend_angles(geom, T)
     bend = np.maximum(bb, bp)
     m[:, 1] = req.bend_limit - bend.max(1)
-    m[:, 2] = leg_leg_clearances(geom, T, outline).min(1) - req.leg_margin
+    m[:, 2] = leg_leg_min_clearance(geom, T, outline) - req.leg_margin
     dist = req.surface_distance if req.surface_distance is not None else trunk
     T_lo = np.eye(4) if T_lower_P is None else np.asarray(T_lower_P)
     m[:, 3] = leg_torso_clearance(geom, T, T_lo, dist, n_points=leg_points,

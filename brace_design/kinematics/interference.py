@@ -45,6 +45,7 @@ from .stewart import leg_state
 
 __all__ = ["LEG_PAIRS", "segment_distance", "leg_segments", "leg_leg_distances",
            "cross_module_leg_distances", "body_model", "outline_segments", "leg_leg_clearances",
+           "leg_leg_min_clearance",
            "leg_torso_clearance", "segment_band_distance", "leg_band_clearance",
            "joint_bend_angles", "InterferenceReport", "check_interference", "GOLDEN_STEPS"]
 
@@ -173,6 +174,57 @@ def cross_module_leg_distances(lower: ModuleGeometry, upper: ModuleGeometry, T_l
     flat = d.reshape(d.shape[0], d.shape[1], 36)
     k = flat.argmin(-1)
     return flat.min(-1), np.stack([k // 6, k % 6], axis=-1)
+
+
+def leg_leg_min_clearance(geometry: ModuleGeometry, T: np.ndarray,
+                          outline: ActuatorOutline | None = None) -> np.ndarray:
+    """(N,) smallest outline-to-outline distance (m) over the 15 leg pairs: the minimum of
+    :func:`leg_leg_clearances`, computed with bounds so only the segment pairs that can hold
+    it are evaluated (each leg's hull capsule of the largest radius bounds its segments; the
+    pair with the smallest bound gives the first exact value)."""
+    o = body_model(geometry, outline)
+    A, u, L = _leg_axes(geometry, T)
+    S0, S1, empty = outline_segments(o, A, u, L)                         # (N, 6, S, 3)
+    r = o.arrays.radius
+    rmax = float(r.max())
+    t0, t1, _ = o.stations(L)
+    full = ~empty
+    tlo = np.where(full, t0, np.inf).min(-1)
+    thi = np.where(full, t1, -np.inf).max(-1)
+    H0 = A + tlo[..., None] * u
+    H1 = A + thi[..., None] * u                                          # (N, 6, 3) hulls
+    i, j = np.array(LEG_PAIRS).T
+    lb = segment_distance(H0[:, i], H1[:, i], H0[:, j], H1[:, j]) - 2 * rmax   # (N, 15)
+    N = len(L)
+    n_idx = np.arange(N)
+
+    def exact(n, p):
+        """(K,) exact clearance of pairs p (K,) at poses n (K,), over segment pairs whose
+        bounds come below the pose's best-so-far ``ub``."""
+        a_S0, a_S1 = S0[n, i[p]], S1[n, i[p]]                             # (K, S, 3)
+        b_S0, b_S1 = S0[n, j[p]], S1[n, j[p]]
+        la = segment_distance(a_S0, a_S1, H0[n, j[p]][:, None], H1[n, j[p]][:, None]) - r - rmax
+        lbb = segment_distance(b_S0, b_S1, H0[n, i[p]][:, None], H1[n, i[p]][:, None]) - r - rmax
+        la = np.where(full[n, i[p]], la, np.inf)
+        lbb = np.where(full[n, j[p]], lbb, np.inf)
+        sel = (la[:, :, None] < ub[n][:, None, None]) & (lbb[:, None, :] < ub[n][:, None, None])
+        k, sa, sb = np.nonzero(sel)
+        out = np.full(len(n), np.inf)
+        if len(k):
+            with np.errstate(invalid="ignore", divide="ignore"):
+                d = segment_distance(a_S0[k, sa], a_S1[k, sa], b_S0[k, sb], b_S1[k, sb]) - r[sa] - r[sb]
+            np.minimum.at(out, k, d)
+        return out
+
+    ub = np.full(N, np.inf)
+    first = lb.argmin(1)
+    ub = exact(n_idx, first)
+    rest = (lb < ub[:, None])
+    rest[n_idx, first] = False
+    n2, p2 = np.nonzero(rest)
+    if len(n2):
+        np.minimum.at(ub, n2, exact(n2, p2))
+    return ub
 
 
 def leg_torso_clearance(geometry: ModuleGeometry, T: np.ndarray, T_P_lower: np.ndarray,

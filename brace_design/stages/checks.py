@@ -11,6 +11,9 @@ from __future__ import annotations
 import math
 
 from .. import defaults as D
+from ..actuator_body import outline_for
+from ..actuators import catalogue
+from ..anchors.requirements import BAND_MARGIN
 from ..results import MODULES, Check, DesignMetrics, KitSummary, Provenance, RingClearance
 
 #: the task space the scale refers to when a design has no prescription (TaskSpace defaults)
@@ -60,12 +63,15 @@ def design_metric_checks(met: DesignMetrics, prov: Provenance, body_diameter_m: 
             f"trunk (required {torso_req * 1e3:.0f} mm), checked against {against} over the "
             "reached task space", subject=m))
         if math.isfinite(mm.min_band_clearance_m):
+            band_req = getattr(prov, "band_margin_m", math.nan)
+            band_req = band_req if math.isfinite(band_req) else BAND_MARGIN
             out.append(Check.measured(
-                f"{m} module actuator-ring clearance", mm.min_band_clearance_m * 1e3, 0.0, "mm",
+                f"{m} module actuator-ring clearance", mm.min_band_clearance_m * 1e3,
+                band_req * 1e3, "mm",
                 f"closest actuator body {mm.min_band_clearance_m * 1e3:.1f} mm from a ring band "
-                f"(a {body_diameter_m[m] * 1e3:.0f} mm cylinder from the clevis: conservative near "
-                "the joints, where the real actuator is narrower; if negative, check the printed "
-                "kit)", subject=m))
+                f"(required {band_req * 1e3:.0f} mm) over the reached task space; body model: "
+                f"{body_model_text(act, body_diameter_m.get(m))} as capsules, the U-joint a "
+                "mount holds left out against that mount's ring", subject=m))
         # strictly above the floor: a design exactly at it is on the edge of singular
         out.append(Check(f"{m} module conditioning", bool(mm.worst_inv_kappa > D.MIN_INV_KAPPA_REPORT),
                          mm.worst_inv_kappa, D.MIN_INV_KAPPA_REPORT, "",
@@ -118,6 +124,36 @@ def prescription_checks(prov: Provenance) -> list[Check]:
     return out
 
 
+def body_model_text(actuator_name: str, body_diameter_m: float | None = None) -> str:
+    """The body model the clearance checks used for a catalogue actuator (its outline's
+    segments), or the cylinder an actuator without an outline gets."""
+    act = catalogue().get(actuator_name)
+    if act is not None:
+        return outline_for(act).describe()
+    d = f"{body_diameter_m * 1e3:.0f} mm " if body_diameter_m else ""
+    return f"the actuator's outline if its family has one, else a {d}cylinder between the joints"
+
+
+def kit_clearance_checks(kit: KitSummary) -> list[Check]:
+    """Per module: the actuator outlines against the exported ring and mount parts (manifold
+    distance on the meshes, ``actuator_body.kit_clearances``); passes when no printed part is
+    touched. Nothing for a summary without the measurement."""
+    out: list[Check] = []
+    for c in getattr(kit, "clearance", ()) or ():
+        worst = min(c.ring_m, c.mount_m)
+        where = (f"ring part {c.ring_part} (leg {c.ring_leg})" if c.ring_m <= c.mount_m
+                 else f"mount {c.mount_part} (leg {c.mount_leg})")
+        assumed = f"; outline numbers assumed: {', '.join(c.assumed)}" if c.assumed else ""
+        out.append(Check.measured(
+            f"{c.module} module actuator-kit clearance", worst * 1e3, 0.0, "mm",
+            f"closest actuator outline {worst * 1e3:.1f} mm from the printed {where} (rings "
+            f"{c.ring_m * 1e3:.1f} mm, other legs' mounts {c.mount_m * 1e3:.1f} mm; distances "
+            f"beyond 30 mm not resolved), measured on the exported meshes at {c.poses} poses of "
+            f"the reached task space ({100 * c.scale:.0f}%); a leg's own mounts and the U-joint "
+            f"each mount holds against its ring are left out{assumed}", subject=c.module))
+    return out
+
+
 def kit_checks(kit: KitSummary) -> list[Check]:
     """Printable parts (every part measured watertight and thick enough, on the bed) and a
     complete kit (every leg end has its joint seat in a mount part)."""
@@ -135,7 +171,7 @@ def kit_checks(kit: KitSummary) -> list[Check]:
         float(kit.joints_carried), float(kit.joints_required), "joints",
         f"{kit.joints_carried} of the {kit.joints_required} leg-end joints have a seat in the "
         f"{kit.mounts} mount parts (the design lists {kit.mounts_in_design} mounts)", subject="kit")
-    return [printable, complete]
+    return [printable, complete] + kit_clearance_checks(kit)
 
 
 def sim_checks(sim) -> list[Check]:

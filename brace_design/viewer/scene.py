@@ -485,8 +485,9 @@ class PoseView:
     identity at home when the modules' ``T_home`` agree with the rings, as designs do).
     L: (12,) leg lengths by the engine's IK (m); stroke_margin: (12,) ``min(L - L_min, L_max - L)``.
     leg_state: (12,) ``"ok"``/``"warn"``/``"out"``. bend: (12, 2) U-joint bend (rad) at base and
-    platform; bend_limit: (12,). clearance: (2, 15) body-to-body clearance (m, axis distance minus
-    ``body_diameter``) of the pairs ``LEG_PAIRS`` per module (< 0 = bodies overlap).
+    platform; bend_limit: (12,). clearance: (2, 15) body-to-body clearance (m, between the
+    actuator outlines, ``kinematics.interference.leg_leg_clearances``, the checks' body model)
+    of the pairs ``LEG_PAIRS`` per module (< 0 = bodies overlap).
     legs: 12 rods + 12 bodies; joints: 24 spheres; markers: clearance segments (may be empty).
     violations: one line per violated constraint (mm, deg). torso: (12,) leg body to trunk
     clearance (m, ``leg_torso_clearance`` against the :class:`TorsoCheck` of the scene: the scan's
@@ -559,7 +560,7 @@ def pose_view(design: BraceDesign, pose: BracePose | None = None,
         rep = check_interference(geom, T[None])
         bend[6 * m:6 * m + 6, 0] = rep.bend_base[0]
         bend[6 * m:6 * m + 6, 1] = rep.bend_platform[0]
-        clearance[m] = rep.leg_leg[0] - geom.actuator.body_diameter
+        clearance[m] = rep.leg_leg_clearance[0]       # the actuator outlines (the checks' model)
         S, E = leg_segments(geom, T[None])
         Tl = T_lower_ring[m]
         bodies_S[6 * m:6 * m + 6] = S[0] @ Tl[:3, :3].T + Tl[:3, 3]

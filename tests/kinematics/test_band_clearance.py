@@ -66,3 +66,73 @@ def test_ellipse_band_distance_and_intersection():
             assert abs(d[k] - true) < 0.05 * true + 6e-4, (k, d[k], true)
             checked += 1
     assert checked > 20
+
+
+def test_golden_refinement_recovers_the_minimum_of_coarse_samples():
+    """3 samples per crossing plus the golden-section steps come within 1 mm of the dense
+    brute-force minimum (circle band: exact distance) on leg-like segments beside the band."""
+    rng = np.random.default_rng(4)
+    r0, t, w = 0.12, 0.006, 0.04
+    # leg-segment-like: 20-100 mm long, starting beside the band (one approach to it each)
+    ang = rng.uniform(0, 2 * np.pi, 300)
+    S = np.c_[(r0 + t + rng.uniform(0.0, 0.04, 300))[:, None] * np.c_[np.cos(ang), np.sin(ang)],
+              rng.uniform(-0.06, 0.06, 300)]
+    u = rng.normal(size=(300, 3))
+    E = S + u / np.linalg.norm(u, axis=1, keepdims=True) * rng.uniform(0.02, 0.1, (300, 1))
+    from brace_design.kinematics.interference import GOLDEN_STEPS
+    d = segment_band_distance(S, E, r0, r0, t, w, reach=0.034, n_points=3, refine=GOLDEN_STEPS)
+    coarse = segment_band_distance(S, E, r0, r0, t, w, reach=0.034, n_points=3)
+    s = np.linspace(0, 1, 4001)
+    n_better = 0
+    for k in range(len(S)):
+        true = _annulus_distance_circle(S[k] + s[:, None] * (E[k] - S[k]), r0, t, w / 2).min()
+        # refined where the coarse minimum is within reach (farther ones do not matter)
+        if 1e-4 < true and coarse[k] < 0.034 and coarse[k] - true > 1e-3:
+            n_better += 1
+            # unimodal near its minimum: the bracket around the best sample holds it
+            assert d[k] >= true - 1e-9 and d[k] - true < 1e-3, (k, d[k], true)
+    assert n_better >= 10          # the refinement mattered on many segments
+
+
+def test_outline_band_clearance_against_dense_exact_sampling(design):
+    """The engine's outline-to-band clearance (capsules: first-order ellipse distance, coarse
+    samples and golden steps) against an independent computation: 2001 points along every
+    segment's axis, the exact (Newton) distance to the band (``actuator_body.band_distance``,
+    0 inside) minus the segment's radius; and never above the point-sampled distance from the outline's
+    cylinder surfaces (``actuator_body.band_clearance``: the capsules are conservative)."""
+    from brace_design.actuator_body import band_clearance, band_distance, outline_for
+    from brace_design.kinematics.interference import leg_band_clearance, outline_segments
+    from brace_design.kinematics.stewart import leg_state
+    from brace_design.kinematics.taskspace import displaced_pose
+
+    rng = np.random.default_rng(7)
+    g = design.lower
+    o = outline_for(g.actuator)
+    T = displaced_pose(g.T_home, rng.uniform(-1, 1, (4, 6)) * [0.02, 0.02, 0.01, 0.1, 0.1, 0.17])
+    T_lo = design.rings.pelvic.T_PR
+    ring = design.rings.mid           # the far ring: every segment counts (none is held by it)
+    got = leg_band_clearance(g, T, T_lo, [ring], held_rings=(None, None))
+    s = leg_state(g.p_base, g.p_platform, T)
+    A = np.broadcast_to(g.p_base, s.l.shape)
+    S0, S1, empty = outline_segments(o, A, s.u, s.L)
+    to_ring = np.linalg.inv(ring.T_PR) @ T_lo
+    f = np.linspace(0, 1, 2001)
+    n_near = 0
+    for n in range(len(T)):
+        for k in range(6):
+            ref = np.inf
+            for j, r in enumerate(o.arrays.radius):
+                P = S0[n, k, j] + f[:, None] * (S1[n, k, j] - S0[n, k, j])
+                P = P @ to_ring[:3, :3].T + to_ring[:3, 3]
+                near = np.abs(P[:, 2]) < ring.band_width / 2 + 0.04
+                if near.any():   # unsigned: an axis inside the band is at 0 (the capsule's -r)
+                    ref = min(ref, np.maximum(band_distance(ring, P[near]), 0.0).min() - r)
+            if ref < 0.02:
+                n_near += 1
+                assert abs(got[n, k] - ref) < 3e-4, (n, k, got[n, k], ref)
+            A_R = A[n, k] @ to_ring[:3, :3].T + to_ring[:3, 3]
+            B_R = (A[n, k] + s.l[n, k]) @ to_ring[:3, :3].T + to_ring[:3, 3]
+            surf = float(band_clearance(o, A_R, B_R, ring, spacing=2e-3))
+            if surf > 0:                # surface sampling measures only the outside
+                assert got[n, k] <= surf + 1e-4, (n, k, got[n, k], surf)
+    assert n_near >= 4

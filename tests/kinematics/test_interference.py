@@ -163,3 +163,92 @@ def test_trunk_points_invert_the_trunk_following_the_rings():
     Rs, ps = np.eye(3)[None], (p0 + [0.02, 0, 0])[None]
     y = trunk_points(np.array([[[0.1, 0.0, 0.08]]]), Rs, ps, R0, p0, iterations=1)
     assert np.allclose(y, [[[0.09, 0.0, 0.08]]])
+
+
+def _capsule_surface(S0, S1, r, n_ax=24, n_ar=24):
+    """(M, 3) points on the capsule of radius r around S0-S1 (cylinder side and both caps)."""
+    u = S1 - S0
+    L = np.linalg.norm(u)
+    u = u / L
+    e1 = np.cross(u, [0.0, 0.0, 1.0] if abs(u[2]) < 0.9 else [1.0, 0.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(u, e1)
+    a = np.linspace(0, 2 * np.pi, n_ar, endpoint=False)
+    ring = np.cos(a)[:, None] * e1 + np.sin(a)[:, None] * e2
+    side = S0 + np.linspace(0, L, n_ax)[:, None, None] * u + r * ring[None]
+    th = np.linspace(0, np.pi / 2, n_ax // 2)[:, None, None]
+    caps = [c + r * (np.cos(th) * ring[None] + sgn * np.sin(th) * u) for c, sgn in ((S0, -1), (S1, 1))]
+    return np.concatenate([side.reshape(-1, 3)] + [c.reshape(-1, 3) for c in caps])
+
+
+def test_outline_leg_leg_clearance_against_brute_force(design, rng):
+    """The outline's leg-leg clearance (capsules) against two independent computations: points
+    on every capsule surface of leg i to the nearest capsule of leg j (point-segment distance
+    minus radius), and the point-sampled distance between the outlines' cylinder surfaces
+    (``actuator_body.leg_leg_clearance``), which the capsules may only under-estimate. The
+    pruned minimum (:func:`leg_leg_min_clearance`) equals the full one."""
+    from brace_design.actuator_body import leg_leg_clearance, outline_for
+    from brace_design.kinematics.interference import (leg_leg_clearances, leg_leg_min_clearance,
+                                                      outline_segments)
+    from brace_design.kinematics.stewart import leg_state
+
+    g = design.lower
+    o = outline_for(g.actuator)
+    T = displaced_pose(g.T_home, random_q(rng, 3))
+    got = leg_leg_clearances(g, T)
+    assert np.array_equal(leg_leg_min_clearance(g, T), got.min(1))
+    s = leg_state(g.p_base, g.p_platform, T)
+    A = np.broadcast_to(g.p_base, s.l.shape)
+    S0, S1, empty = outline_segments(o, A, s.u, s.L)
+    r = o.arrays.radius
+    for n in range(len(T)):
+        for p, (i, j) in enumerate(LEG_PAIRS):
+            if got[n, p] > 0.03:
+                continue                      # far pairs: a coarse check is enough below
+            pts = np.concatenate([_capsule_surface(S0[n, i, a], S1[n, i, a], r[a])
+                                  for a in range(len(r)) if not empty[n, i, a]])
+            d = np.min([np.linalg.norm(pts[:, None] - _closest(S0[n, j, b], S1[n, j, b], pts)[:, None],
+                                       axis=-1)[:, 0] - r[b]
+                        for b in range(len(r)) if not empty[n, j, b]], axis=0)
+            # surface points of i: their distance to j's capsules is >= the clearance, equal
+            # at the closest point to sampling accuracy (24 x 24 per capsule: < 1 mm)
+            assert got[n, p] <= d.min() + 1e-9 and d.min() - got[n, p] < 1e-3, (n, p)
+            surf = float(leg_leg_clearance(o, A[n, i], A[n, i] + s.l[n, i], o, A[n, j],
+                                           A[n, j] + s.l[n, j], spacing=2e-3))
+            assert got[n, p] <= surf + 1e-6, (n, p, got[n, p], surf)
+    assert (got < 0.03).any()
+
+
+def _closest(P0, P1, X):
+    """(M, 3) closest points of segment P0-P1 to points X (M, 3)."""
+    d = P1 - P0
+    t = np.clip((X - P0) @ d / (d @ d), 0.0, 1.0)
+    return P0 + t[:, None] * d
+
+
+def test_outline_torso_clearance_on_a_cylinder_trunk(design):
+    """A vertical cylinder trunk (radius 0.10 m) has an exact distance: the outline's torso
+    clearance equals the dense (2001 points per segment) minimum of distance minus radius to
+    second order in the sample spacing, and never exceeds it by more."""
+    from brace_design.actuator_body import outline_for
+    from brace_design.kinematics.interference import outline_segments
+    from brace_design.kinematics.stewart import leg_state
+
+    g = design.lower
+    o = outline_for(g.actuator)
+    T_lo = design.rings.pelvic.T_PR
+    c = design.rings.pelvic.p_PR[:2]
+    R = 0.10
+
+    def trunk(P):
+        return np.hypot(P[:, 0] - c[0], P[:, 1] - c[1]) - R
+
+    got = leg_torso_clearance(g, g.T_home[None], T_lo, trunk, n_points=21)[0]
+    s = leg_state(g.p_base, g.p_platform, g.T_home[None])
+    A = np.broadcast_to(g.p_base, s.l.shape)
+    S0, S1, empty = outline_segments(o, A, s.u, s.L)
+    f = np.linspace(0, 1, 2001)[:, None]
+    for k in range(6):
+        ref = min(trunk((S0[0, k, a] + f * (S1[0, k, a] - S0[0, k, a])) @ T_lo[:3, :3].T
+                        + T_lo[:3, 3]).min() - r for a, r in enumerate(o.arrays.radius))
+        assert ref - 1e-9 <= got[k] <= ref + 5e-4, (k, got[k], ref)

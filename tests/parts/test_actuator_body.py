@@ -134,3 +134,48 @@ def test_kit_clearances_reports_both_modules(baseline_design, baseline_parts):
         assert k.assumed      # the outline's assumed numbers travel with the result
     # the symmetric baseline's housings reach into their own bands at home (-2.6 mm analytic)
     assert kc["lower"].ring_m < 0 and kc["upper"].ring_m < 0
+
+
+def test_held_segments_and_the_kit_check(baseline_design, baseline_parts):
+    """The kit check leaves out only the U-joint a mount holds, against that mount's ring: the
+    reduced outline drops exactly that segment; the reported ring clearance is the smallest
+    mesh distance over legs and ring parts with that rule (recomputed here), and where it is
+    positive trimesh's distance from the outline's surface points to the part agrees; the
+    check line names the body model's exclusions and the assumed numbers."""
+    from brace_design.stages.checks import kit_clearance_checks
+    from brace_design.stages.export import ExportSummary
+    from brace_design.results import KitSummary
+
+    d, parts = baseline_design, baseline_parts
+    o = outline_for(d.lower.actuator)
+    assert [s.name for s in o.without_held("base").segments] == [s.name for s in o.segments[1:]]
+    assert [s.name for s in o.without_held("platform").segments] == [s.name for s in o.segments[:-1]]
+    kc = kit_clearances(d, parts, n_poses=0)
+    for name, (lvl_b, lvl_p) in (("lower", ("pelvic", "mid")),):     # one module: seconds each
+        mod = d.module(name)
+        lo = d.rings[lvl_b]
+        s = leg_state(mod.p_base, mod.p_platform, mod.T_home)
+        A = mod.p_base @ lo.T_PR[:3, :3].T + lo.T_PR[:3, 3]
+        B = (mod.p_base + s.l) @ lo.T_PR[:3, :3].T + lo.T_PR[:3, 3]
+        best = (np.inf, None, None)
+        for p in parts.rings:
+            oo = {lvl_b: o.without_held("base"), lvl_p: o.without_held("platform")}.get(p.ring, o)
+            for i in range(6):
+                g = solid_clearance(oo, A[i], B[i], p.in_patient(), 0.03)
+                if g < best[0]:
+                    best = (g, p, i, oo)
+        assert kc[name].ring_m == pytest.approx(min(best[0], 0.03), abs=1e-12)
+        g, p, i, oo = best
+        if g > 0:
+            from brace_design.actuator_body import surface_points
+            pts = surface_points(oo, A[i], B[i], 1e-3)
+            ref = -trimesh.proximity.signed_distance(p.mesh("patient"), pts).max()
+            assert abs(ref - g) < 3e-4
+    kit = ExportSummary(**{f: 1 for f in KitSummary.__dataclass_fields__},
+                        clearance=tuple(kc[m] for m in ("lower", "upper")))
+    lines = kit_clearance_checks(kit)
+    assert [c.name for c in lines] == ["lower module actuator-kit clearance",
+                                       "upper module actuator-kit clearance"]
+    for c, k in zip(lines, (kc["lower"], kc["upper"])):
+        assert c.passed == (k.min_m >= 0) and c.value == pytest.approx(k.min_m * 1e3)
+        assert "U-joint each mount holds" in c.detail and "assumed" in c.detail
