@@ -227,6 +227,34 @@ def leg_leg_min_clearance(geometry: ModuleGeometry, T: np.ndarray,
     return ub
 
 
+def trunk_points(X: np.ndarray, R: np.ndarray, p: np.ndarray, R_home: np.ndarray,
+                 p_home: np.ndarray, iterations: int = 3) -> np.ndarray:
+    """Where points X (N, ..., 3) of the lower ring frame lie on the trunk *at home*, when the
+    module is at poses (R (N, 3, 3), p (N, 3): upper ring in the lower ring frame) and the trunk
+    between the rings follows them: the rings are strapped to the patient, so a trunk section
+    at height z moves by the fraction ``t = clip(z / p_home_z, 0, 1)`` of what a point fixed to
+    the upper ring there would move, ``d(x) = p + R R_home^T (x - p_home) - x`` (t = 0 at the
+    lower ring, 1 at the upper). A leg point X lies on the trunk's home-pose point x with
+    ``x + t(x) d(x) = X``, solved by ``iterations`` fixed-point steps from x = X (the map is a
+    small perturbation of the identity; measured residuals after 3 steps: 0.15 mm at 10 deg of
+    axial rotation, 0.95 mm with every axis at its default amplitude at once, 0 for a shift). The static scan is then queried at x. R_home (3, 3), p_home (3,) the home
+    pose. Returns (N, ..., 3)."""
+    X = np.asarray(X, float)
+    R = np.asarray(R, float)
+    extra = X.ndim - 2
+    Rq = R @ np.asarray(R_home, float).T                                # (N, 3, 3)
+    Rq = Rq.reshape(Rq.shape[:1] + (1,) * extra + (3, 3))
+    pp = np.asarray(p, float).reshape((len(R),) + (1,) * extra + (3,))
+    p0 = np.asarray(p_home, float)
+    zh = max(float(p0[2]), 1e-9)
+    x = X
+    for _ in range(iterations):
+        d = pp + np.einsum("...ij,...j->...i", Rq, x - p0) - x
+        t = np.clip(x[..., 2:3] / zh, 0.0, 1.0)
+        x = X - t * d
+    return x
+
+
 def leg_torso_clearance(geometry: ModuleGeometry, T: np.ndarray, T_P_lower: np.ndarray,
                         surface_distance: Callable[[np.ndarray], np.ndarray],
                         n_points: int = 9, trim: float | None = None,
