@@ -18,11 +18,14 @@ from __future__ import annotations
 
 import tomllib
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from importlib import resources
+from typing import TYPE_CHECKING
 
 import numpy as np
-from manifold3d import Manifold
+
+if TYPE_CHECKING:       # manifold3d only for the mesh functions: the kinematics engine imports
+    from manifold3d import Manifold     # this module for the outline alone
 
 from .errors import BraceDesignError
 from .model import ActuatorSpec, BraceDesign, Ring
@@ -31,12 +34,33 @@ from .model import ActuatorSpec, BraceDesign, Ring
 @dataclass(frozen=True)
 class Segment:
     """A cylinder of ``radius`` (m) along the leg between two stations; ``start``/``end`` are
-    ``(anchor, offset)`` with anchor ``"base"`` (t = offset) or ``"platform"`` (t = L - offset)."""
+    ``(anchor, offset)`` with anchor ``"base"`` (t = offset) or ``"platform"`` (t = L - offset).
+    held_by: ``"base"`` / ``"platform"`` for the joint parts the mount at that end holds (the
+    U-joint in its clevis: their clearance to the ring carrying that mount is the mount rules'
+    standoff, not a body clearance), ``""`` for the actuator itself."""
 
     name: str
     start: tuple[str, float]
     end: tuple[str, float]
     radius: float
+    held_by: str = ""
+
+
+#: ``OutlineArrays.held`` codes: segment held by no mount, by the base mount, by the platform one
+HELD_NONE, HELD_BASE, HELD_PLATFORM = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class OutlineArrays:
+    """An outline as arrays for vectorised and compiled code (S segments): anchor (S, 2) int64
+    (0 = base, 1 = platform) and offset (S, 2) m of each segment's start and end station;
+    radius (S,) m; held (S,) int64 (:data:`HELD_NONE`, :data:`HELD_BASE`, :data:`HELD_PLATFORM`).
+    Station of (anchor, offset) on a leg of length L: ``offset`` or ``L - offset``."""
+
+    anchor: np.ndarray
+    offset: np.ndarray
+    radius: np.ndarray
+    held: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -52,6 +76,57 @@ class ActuatorOutline:
     @property
     def max_radius(self) -> float:
         return max(s.radius for s in self.segments)
+
+    @cached_property
+    def arrays(self) -> OutlineArrays:
+        """The segments as :class:`OutlineArrays` (read-only)."""
+        code = {"base": 0, "platform": 1}
+        held = {"": HELD_NONE, "base": HELD_BASE, "platform": HELD_PLATFORM}
+        out = OutlineArrays(
+            np.array([[code[s.start[0]], code[s.end[0]]] for s in self.segments], np.int64),
+            np.array([[s.start[1], s.end[1]] for s in self.segments], float),
+            np.array([s.radius for s in self.segments], float),
+            np.array([held[s.held_by] for s in self.segments], np.int64))
+        for a in (out.anchor, out.offset, out.radius, out.held):
+            a.setflags(write=False)
+        return out
+
+    def without_held(self, held_by: str) -> "ActuatorOutline":
+        """This outline less the joint segments the mount at ``held_by`` (``"base"`` /
+        ``"platform"``) holds: the body to compare with the ring carrying that mount."""
+        return ActuatorOutline(self.name, tuple(s for s in self.segments if s.held_by != held_by),
+                               self.source, self.assumed)
+
+    def describe(self) -> str:
+        """One line for reports: what the body model is made of."""
+        if len(self.segments) == 1:
+            return self.source
+        parts = ", ".join(f"{s.name} {2 * s.radius * 1e3:.0f} mm" for s in self.segments)
+        return f"the {self.name} outline ({parts} diameter)"
+
+    def sample_plan(self, L_max: float, spacing: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Points along the leg axis for the torso check: (seg (M,) int64, frac (M,), radius
+        (M,) m), the point ``t0 + frac (t1 - t0)`` of segment ``seg`` with the clearance taken
+        from ``radius``. :meth:`points_per_segment` points on each segment, a station two
+        neighbouring segments share sampled once with the larger radius."""
+        n = self.points_per_segment(L_max, spacing)
+        seg, frac, rad = [], [], []
+        for s, k in enumerate(n):
+            f = np.linspace(0.0, 1.0, int(k))
+            r = self.segments[s].radius
+            if s and self.segments[s].start == self.segments[s - 1].end:
+                rad[-1] = max(rad[-1], r)            # the shared station, once
+                f = f[1:]
+            seg += [s] * len(f)
+            frac += list(f)
+            rad += [r] * len(f)
+        return np.array(seg, np.int64), np.array(frac, float), np.array(rad, float)
+
+    def points_per_segment(self, L_max: float, spacing: float) -> np.ndarray:
+        """(S,) int64 sample count along each segment so neighbouring points are at most
+        ``spacing`` (m) apart on a leg of length ``L_max`` (both ends always: >= 2)."""
+        t0, t1, _ = self.stations(np.array(L_max))
+        return np.maximum(2, np.ceil((t1 - t0) / spacing - 1e-9).astype(np.int64) + 1)
 
     def stations(self, L: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """For leg lengths L (...): t0, t1 (..., S) axial limits and r (S,) radii (m). Segments
@@ -79,6 +154,16 @@ def _table() -> dict:
     return tomllib.loads(text)
 
 
+def cylinder_outline(actuator: ActuatorSpec, trim: float | None = None) -> ActuatorOutline:
+    """The coarse body model: one cylinder of ``body_diameter`` between ``trim`` (m, default
+    ``joint_extra / 2``) from each joint centre."""
+    t = actuator.joint_extra / 2 if trim is None else float(trim)
+    return ActuatorOutline(actuator.name, (Segment("body", ("base", t), ("platform", t),
+                                                   actuator.body_diameter / 2),),
+                           f"a {actuator.body_diameter * 1e3:.0f} mm cylinder between the joints",
+                           ("body",))
+
+
 def outline_for(actuator: ActuatorSpec, table: dict | None = None) -> ActuatorOutline:
     """The outline of ``actuator`` (its family's entry, sized by its closed length and
     ``joint_extra``). An actuator without an entry gets the conservative cylinder of its
@@ -88,10 +173,9 @@ def outline_for(actuator: ActuatorSpec, table: dict | None = None) -> ActuatorOu
     fam = actuator.name.split("-")[0]
     je = actuator.joint_extra / 2
     if fam not in tab:
-        r = actuator.body_diameter / 2
-        return ActuatorOutline(actuator.name, (Segment("body", ("base", je), ("platform", je), r),),
-                               f"no outline for {fam!r}: a {actuator.body_diameter * 1e3:.0f} mm "
-                               "cylinder between the joints", ("body",))
+        cyl = cylinder_outline(actuator)
+        return ActuatorOutline(actuator.name, cyl.segments, f"no outline for {fam!r}: "
+                               + cyl.source, cyl.assumed)
     e = tab[fam]
     missing = [f for f in _FIELDS if f not in e]
     if missing:
@@ -109,18 +193,18 @@ def outline_for(actuator: ActuatorSpec, table: dict | None = None) -> ActuatorOu
     r_h = 0.5 * np.hypot(v["housing_width"], v["housing_depth"])
     h0 = je + v["rear_clevis"]
     h1 = h0 + housing
-    segs = [Segment("base U-joint", ("base", 0.0), ("base", je), v["u_joint_radius"]),
+    segs = [Segment("base U-joint", ("base", 0.0), ("base", je), v["u_joint_radius"], "base"),
             Segment("rear clevis", ("base", je), ("base", h0), v["rear_clevis_radius"]),
             Segment("housing", ("base", h0), ("base", h1), float(r_h)),
             Segment("rod", ("base", h1), ("platform", je + v["rod_end"]), v["rod_diameter"] / 2),
             Segment("rod end", ("platform", je + v["rod_end"]), ("platform", je),
                     v["rod_end_radius"]),
             Segment("platform U-joint and load cell", ("platform", je), ("platform", 0.0),
-                    v["load_cell_radius"])]
+                    v["load_cell_radius"], "platform")]
     if e.get("housing_end", "base") == "platform":
         flip = {"base": "platform", "platform": "base"}
         segs = [Segment(s.name, (flip[s.end[0]], s.end[1]), (flip[s.start[0]], s.start[1]),
-                        s.radius) for s in reversed(segs)]
+                        s.radius, flip.get(s.held_by, "")) for s in reversed(segs)]
     return ActuatorOutline(actuator.name, tuple(segs), str(e.get("source", "")),
                            tuple(e.get("assumed", ())))
 
@@ -243,7 +327,7 @@ def leg_leg_clearance(outline_i: ActuatorOutline, A_i, B_i, outline_j: ActuatorO
 # ------------------------------------------------------------------------------------------
 
 def body_manifold(outline: ActuatorOutline, A: np.ndarray, B: np.ndarray,
-                  segments: int = 48) -> Manifold:
+                  segments: int = 48) -> "Manifold":
     """The outline of one leg A -> B (3,) as a manifold solid (same frame, m)."""
     from .parts.geometry import cylinder
     A, B = np.asarray(A, float), np.asarray(B, float)
@@ -258,8 +342,8 @@ def body_manifold(outline: ActuatorOutline, A: np.ndarray, B: np.ndarray,
     return out
 
 
-def solid_clearance(outline: ActuatorOutline, A: np.ndarray, B: np.ndarray, solid: Manifold,
-                    search: float = 0.03, body: Manifold | None = None) -> float:
+def solid_clearance(outline: ActuatorOutline, A: np.ndarray, B: np.ndarray, solid: "Manifold",
+                    search: float = 0.03, body: "Manifold | None" = None) -> float:
     """Distance (m) between the outline of leg A -> B (3,) and a printed part's solid (same
     frame), measured on the meshes with manifold3d's ``min_gap`` (capped at ``search``); when
     they intersect, minus the depth of the part's deepest point inside the outline."""
@@ -277,7 +361,8 @@ class KitClearance:
     ring part (< 0 = they intersect: minus the depth), ``ring_part`` and ``ring_leg`` where it
     occurs; ``mount_m``, ``mount_part``, ``mount_leg`` the same for the mounts not carrying that
     leg. Distances are capped at the search length (nothing closer). ``poses``: how many poses
-    were checked; ``outline_source`` and ``assumed`` of the outline used."""
+    were checked, ``scale``: the task-space scale they were taken at (the module's reached
+    scale); ``outline_source`` and ``assumed`` of the outline used."""
 
     module: str
     ring_m: float
@@ -289,15 +374,24 @@ class KitClearance:
     poses: int
     outline_source: str
     assumed: tuple[str, ...]
+    scale: float = 1.0
+
+    @property
+    def min_m(self) -> float:
+        return min(self.ring_m, self.mount_m)
 
 
 def kit_clearances(design: BraceDesign, parts, n_poses: int = 6, search: float = 0.03,
                    seed: int = 0) -> dict[str, KitClearance]:
     """Measure the actuator-ring clearance on the exported parts: for each module, at its home
-    pose and ``n_poses`` task-space boundary poses, the manifold distance (``min_gap``, up to
-    ``search`` m) between each leg's outline solid and every printed ring part and every mount
-    not carrying that leg (a leg's own mounts hold its joints). Patient frame. ``parts``: the
-    ``PartSet`` of ``design``. Returns {module: KitClearance}."""
+    pose and ``n_poses`` task-space boundary poses at the module's reached scale
+    (``design.metrics["<module>.scale"]``, 1 without it), the manifold distance (``min_gap``, up
+    to ``search`` m) between each leg's outline solid and every printed ring part and every
+    mount not carrying that leg. What is left out, as in the search: a leg's own mounts (they
+    hold its joints), and against the ring parts of the ring that carries a leg end's mount,
+    the U-joint segment that mount holds (``Segment.held_by``: its clearance is the mount's
+    standoff). Patient frame. ``parts``: the ``PartSet`` of ``design``. Returns
+    {module: KitClearance}."""
     from .kinematics.stewart import leg_state
     from .kinematics.taskspace import displaced_pose, sample_task_space
     from .parts.geometry import placed
@@ -305,17 +399,25 @@ def kit_clearances(design: BraceDesign, parts, n_poses: int = 6, search: float =
     solids = []
     for p in parts.parts:
         sol = placed(p.solid, p.T_PR)
-        solids.append((p.name, p.kind, sol, {(s.module, s.leg) for s in p.seats},
+        solids.append((p.name, p.kind, p.ring, sol,
+                       {(s.module, s.leg) for s in p.seats},
                        np.asarray(sol.bounding_box()).reshape(2, 3)))
+    metrics = design.metrics if isinstance(getattr(design, "metrics", None), dict) else {}
+    held_levels = {"lower": ("pelvic", "mid"), "upper": ("mid", "upper")}
     out = {}
     for name in ("lower", "upper"):
         mod = design.module(name)
-        lo = design.rings[{"lower": "pelvic", "upper": "mid"}[name]]
+        lvl_base, lvl_plat = held_levels[name]
+        lo = design.rings[lvl_base]
         outline = outline_for(mod.actuator)
+        by_level = {lvl_base: outline.without_held("base"), lvl_plat: outline.without_held("platform")}
+        sc = float(np.clip(metrics.get(f"{name}.scale", 1.0), 0.0, 1.0))
         T = mod.T_home[None]
-        if n_poses > 0:
-            q = sample_task_space(design.task(name), n_boundary=n_poses, n_interior=0, seed=seed)
-            T = np.concatenate([T, displaced_pose(mod.T_home, q[:n_poses])])
+        task = design.task(name)
+        if n_poses > 0 and sc > 0:
+            q = sample_task_space(task, n_boundary=n_poses, n_interior=0, seed=seed)[:n_poses]
+            c = np.asarray(task.centre, float)
+            T = np.concatenate([T, displaced_pose(mod.T_home, c + sc * (q - c))])
         s = leg_state(mod.p_base, mod.p_platform, T)
         A_L = np.broadcast_to(mod.p_base, s.l.shape)
         B_L = A_L + s.l
@@ -325,18 +427,23 @@ def kit_clearances(design: BraceDesign, parts, n_poses: int = 6, search: float =
             for i in range(6):
                 A = T_PL[:3, :3] @ A_L[k, i] + T_PL[:3, 3]
                 B = T_PL[:3, :3] @ B_L[k, i] + T_PL[:3, 3]
-                body = body_manifold(outline, A, B)
-                bb = np.asarray(body.bounding_box()).reshape(2, 3)
-                for pname, kind, solid, legs, pb in solids:
+                bodies = {}
+                for pname, kind, level, solid, legs, pb in solids:
                     if (name, i) in legs:
                         continue
+                    o = by_level.get(level, outline) if kind == "ring" else outline
+                    if o not in bodies:
+                        body = body_manifold(o, A, B)
+                        bodies[o] = (body, np.asarray(body.bounding_box()).reshape(2, 3))
+                    body, bb = bodies[o]
                     gap_box = np.linalg.norm(np.maximum(np.maximum(pb[0] - bb[1], bb[0] - pb[1]), 0))
-                    if gap_box >= best[kind][0]:
+                    if gap_box >= best[kind][0] and gap_box > 0:
                         continue             # its bounding box is farther than the closest so far
-                    g = solid_clearance(outline, A, B, solid, search, body)
+                                             # (boxes that touch may still hold a deeper overlap)
+                    g = solid_clearance(o, A, B, solid, search, body)
                     if g < best[kind][0]:
                         best[kind] = (g, pname, i)
         out[name] = KitClearance(name, float(best["ring"][0]), best["ring"][1],
                                  int(best["ring"][2]), float(best["mount"][0]), best["mount"][1],
-                                 int(best["mount"][2]), len(T), outline.source, outline.assumed)
+                                 int(best["mount"][2]), len(T), outline.source, outline.assumed, sc)
     return out
