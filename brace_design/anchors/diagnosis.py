@@ -118,8 +118,8 @@ def diagnose(geom: ModuleGeometry, task: TaskSpace, req: Requirements, trunk, wr
             out.append(f"{geom.name} module: U-joint bend {np.rad2deg(req.bend_limit - worst):.1f} deg "
                        f"exceeds the {np.rad2deg(req.bend_limit):.0f} deg limit at {where}")
         elif name == "leg_leg":
-            out.append(f"{geom.name} module: two actuators come {-worst * 1e3:.1f} mm closer than "
-                       f"{(act.body_diameter + req.leg_margin) * 1e3:.0f} mm at {where}")
+            out.append(f"{geom.name} module: two actuator outlines come {-worst * 1e3:.1f} mm closer "
+                       f"than the {req.leg_margin * 1e3:.0f} mm leg margin at {where}")
         elif name == "torso":
             out.append(f"{geom.name} module: an actuator comes {-worst * 1e3:.1f} mm closer to the "
                        f"trunk than the {req.torso_margin * 1e3:.0f} mm margin at {where}")

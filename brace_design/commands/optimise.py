@@ -91,9 +91,9 @@ def register(app: typer.Typer) -> None:
         torso_margin_mm: float = typer.Option(D.TORSO_MARGIN * 1e3, "--torso-margin-mm",
                                               help="Clearance between actuator bodies and the "
                                               "trunk (mm)"),
-        band_margin_mm: Optional[float] = typer.Option(None, "--band-margin-mm", help="Enforce "
-                                                       "this actuator-body to ring-band clearance "
-                                                       "(default: reported, not enforced)"),
+        band_margin_mm: float = typer.Option(2.0, "--band-margin-mm", help="Clearance between "
+                                             "the actuator outline and every ring band (mm), "
+                                             "enforced in the search"),
         bend_limit_deg: float = typer.Option(40.0, "--bend-limit-deg",
                                              help="Largest U-joint bend (deg)"),
         no_keepouts: bool = typer.Option(False, "--no-keepouts", help="Drop the default arm and "

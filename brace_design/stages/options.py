@@ -225,7 +225,7 @@ class OptimiseOptions:
     stroke_margin_mm: float = D.STROKE_MARGIN * 1e3
     leg_margin_mm: float = D.LEG_MARGIN * 1e3
     torso_margin_mm: float = D.TORSO_MARGIN * 1e3
-    band_margin_mm: float | None = None
+    band_margin_mm: float | None = 2.0   # anchors.requirements.BAND_MARGIN; None: reported only
     min_inv_kappa: float | None = None
     bend_limit_deg: float = math.degrees(D.BEND_LIMIT)
     no_keepouts: bool = False

@@ -149,7 +149,8 @@ def test_leg_leg_clearance_markers_and_violations():
     from brace_design.kinematics.interference import LEG_PAIRS
 
     base = symmetric_design(girl_158_rings())
-    fat = dataclasses.replace(base.lower.actuator, body_diameter=0.09)   # 90 mm bodies collide
+    # 90 mm bodies collide; a family without an outline, so the body is the plain cylinder
+    fat = dataclasses.replace(base.lower.actuator, name="fat-50-150", body_diameter=0.09)
     d = symmetric_design(girl_158_rings(), actuator=fat)
     view = pose_view(d)
     dist = np.stack([leg_leg_distances(d.lower, d.lower.T_home[None])[0],
@@ -283,6 +284,7 @@ def test_torso_field_on_an_analytic_cylinder(design, flip, cylinder_field):
     clearance is the engine's ``leg_torso_clearance`` with that field (21 points per leg, as the
     optimiser's verification), within 0.3 mm of the analytic clearance, and the legs below the
     margin are exactly the ones reported."""
+    from brace_design.actuator_body import outline_for
     from brace_design.kinematics import leg_segments, leg_torso_clearance
     from brace_design.scans.distance import TrunkDistanceField
     from brace_design.viewer.scene import TORSO_MARGIN, TORSO_POINTS
@@ -311,13 +313,26 @@ def test_torso_field_on_an_analytic_cylinder(design, flip, cylinder_field):
         want = np.concatenate([leg_torso_clearance(g, Tm[i][None], Tl[i], td.distance, n_points=21)[0]
                                for i, g in enumerate(geoms)])
         np.testing.assert_array_equal(view.torso, want)
+        if q_lo is not None:
+            continue     # displaced, the trunk follows the rings: no longer a fixed cylinder
+        # at home: every segment of the actuator outline (its own radius) sampled densely
+        # against the analytic cylinder
         exact = []
         for i, g in enumerate(geoms):
-            S, E = leg_segments(g, Tm[i][None])
-            t = np.linspace(0, 1, 21)[:, None]
+            o = outline_for(g.actuator)
+            S, E = leg_segments(g, Tm[i][None], trim=0.0)
+            L = np.linalg.norm(E - S, axis=-1)[0]
+            t0, t1, r = o.stations(L)
             for k in range(6):
-                pts = (S[0, k] + t * (E[0, k] - S[0, k])) @ Tl[i][:3, :3].T + Tl[i][:3, 3]
-                exact.append((np.hypot(pts[:, 0], pts[:, 1]) - R).min() - g.actuator.body_diameter / 2)
+                u = (E[0, k] - S[0, k]) / L[k]
+                best = np.inf
+                for a, b, rad in zip(t0[k], t1[k], r):
+                    if b <= a:
+                        continue
+                    pts = S[0, k] + np.linspace(a, b, 201)[:, None] * u
+                    pts = pts @ Tl[i][:3, :3].T + Tl[i][:3, 3]
+                    best = min(best, (np.hypot(pts[:, 0], pts[:, 1]) - R).min() - rad)
+                exact.append(best)
         np.testing.assert_allclose(view.torso, exact, atol=3e-4)
     view = sc.home
     bad = {k for k in range(12) if view.torso[k] < TORSO_MARGIN}
