@@ -178,6 +178,9 @@ def main() -> None:
              header]
     print("\n".join(lines), flush=True)
     rows = []
+    tag = "" if args.prescription == "default" else "_" + re.sub(r"\W+", "_", Path(args.prescription).stem)
+    out = ROOT / "benchmarks" / "results" / (("feasibility_quick" if args.quick else "feasibility") + tag + ".txt")
+    partial = out.with_suffix(".partial.txt")
     todo = [("example", ROOT / "scans" / "example_torso.ply", False)]
     with tempfile.TemporaryDirectory() as tmp:
         for label, kw in population(n):
@@ -198,6 +201,8 @@ def main() -> None:
                 s = fmt_row(r)
                 print(s, flush=True)
                 lines.append(s)
+            # the table so far, so a stopped run keeps its rows
+            partial.write_text("\n".join(lines + ["# (run in progress or stopped here)"]) + "\n")
     for kind in ("before", "after"):
         rr = [r for r in rows if r["kind"] == kind]
         if rr:
@@ -211,9 +216,8 @@ def main() -> None:
                  f"{' '.join(f'{v:.1f}' for v in os.getloadavg())}")
             print(s)
             lines.append(s)
-    tag = "" if args.prescription == "default" else "_" + re.sub(r"\W+", "_", Path(args.prescription).stem)
-    out = ROOT / "benchmarks" / "results" / (("feasibility_quick" if args.quick else "feasibility") + tag + ".txt")
     out.write_text("\n".join(lines) + "\n")
+    partial.unlink(missing_ok=True)
     print(f"wrote {out}")
 
 

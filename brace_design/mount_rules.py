@@ -89,6 +89,10 @@ FIXES = {
              "the bolt positions)",
 }
 
+#: A margin above -1 um holds: the joint positions a design stores are rounded, and a layout the
+#: search put exactly on a bound (standoff_min) otherwise reads as broken "by 0.0 mm".
+RULE_TOLERANCE = 1e-6
+
 #: Not applicable (a mount with one joint, a ring with one mount): a margin far from binding.
 NOT_APPLICABLE = 1.0
 
@@ -593,7 +597,7 @@ def check_mounts(rules: MountRules, design: BraceDesign, axes: dict | None = Non
         if not mounts:
             continue
         M = mount_rule_margins(rules, ring, theta, stand, dz, ax, beta, bolt_search=True)
-        if raise_on_violation and (M < 0).any():
+        if raise_on_violation and (M < -RULE_TOLERANCE).any():
             # the worst violation: the rule broken by the most, on the mount that breaks it most
             c = int(np.argmin(M.min(axis=0)))
             i = int(np.argmin(M[:, c]))
@@ -737,7 +741,7 @@ def export_check(design: BraceDesign, options: PartOptions | None = None) -> Exp
         axes = joint_axes(design, opts.axis)
         rules = MountRules.for_design(design, opts)
         margins.update(check_mounts(rules, design, axes, raise_on_violation=False))
-        if any((M < 0).any() for M in margins.values()):
+        if any((M < -RULE_TOLERANCE).any() for M in margins.values()):
             check_mounts(rules, design, axes)        # raises naming the worst violation
         _check_cross_ring(design, rules)
         for ring in design.rings:

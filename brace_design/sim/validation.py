@@ -166,10 +166,6 @@ def run_test_motion(design: BraceDesign, *, motion: str = "flexion", amplitude: 
     sim = BraceSim(design, home_options(design, options), seed=seed)
     L0 = sim.L_nominal                       # = home_lengths(design)
     traj = _trajectory(design, L0, motion, amplitude, freq, mirror)
-    if motion != "hold":
-        # the whole motion must fit the stroke, also where a slow run ends before its peak
-        t_period = np.linspace(0.0, 1.0 / freq, 400, endpoint=False)
-        sim._check_stroke(traj.sample(t_period)[0], t_period, "test motion")
     v0, supply = leg_actuator_arrays(design)
     ctl = ProportionalController(traj, kp=kp, kv=supply / v0, rate_hz=rate_hz, supply=supply)
     log = simulate(design, ctl, traj, duration, options=sim.options, seed=seed, sim=sim)

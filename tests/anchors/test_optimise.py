@@ -15,7 +15,9 @@ from brace_design.model import ActuatorSpec, CorrectiveLoad, Ring, RingSet, Task
 
 from .planted import I3, circle_rings, thin_trunk
 
-PLANTED_REQ = Requirements(keepouts=(), surface_distance=thin_trunk)
+# band clearance off: the planted problem is about the symmetric optimum of 1/kappa on circles
+# (bands are checked by their own tests), and with a callable trunk it would take the slow path
+PLANTED_REQ = Requirements(keepouts=(), surface_distance=thin_trunk, band_margin=None)
 PLANTED_TASK = TaskSpace(scale=0.5)
 
 
@@ -154,7 +156,7 @@ def test_cli_writes_design_plots_and_table(tmp_path):
 def test_conditioning_floor_holds_on_the_dense_set():
     """With Requirements(min_inv_kappa=k) a verified design keeps 1/kappa >= k at every dense
     pose of its verified scale (checked again on a fresh set)."""
-    req = Requirements(keepouts=(), surface_distance=thin_trunk, min_inv_kappa=0.2)
+    req = Requirements(keepouts=(), surface_distance=thin_trunk, min_inv_kappa=0.2, band_margin=None)
     d = optimise_anchors(circle_rings(), "L16-50-150", PLANTED_TASK, requirements=req, seed=1,
                          budget=0.1, suggest_actuators=False)
     w = module_wrenches(d.rings, d.load)
@@ -193,7 +195,8 @@ def test_conditioning_floor_binds_in_the_verification(planted):
                              T_lower_P=T_lo)
         k = 0.5 * (free.inv_kappa.min() + centre.inv_kappa[0])
         assert free.inv_kappa.min() < k < centre.inv_kappa[0]
-        req = Requirements(keepouts=(), surface_distance=thin_trunk, min_inv_kappa=float(k))
+        req = Requirements(keepouts=(), surface_distance=thin_trunk, min_inv_kappa=float(k),
+                           band_margin=None)
         v = verify_module(g, t, req, thin_trunk, w[m], 1.5, claimed_scale=1.0, T_lower_P=T_lo)
         assert v.failures and v.failures[0][0] == "conditioning"
         assert 0.0 < v.scale < 1.0 and "conditioning" in v.binding, (m, v.scale, v.binding)

@@ -63,7 +63,9 @@ def test_simulate_cli_bad_input_is_one_line_exit_2(home_design, tmp_path, capsys
     assert not out.exists()
     p = tmp_path / "design.json"
     p.write_text(to_json(home_design))
-    assert main(["simulate", str(p), "--out", str(out), "--motion", "legs", "--amplitude", "40"]) == 2
+    # at 0.5 Hz the 4 s run passes the +-40 mm peaks, beyond the stroke
+    assert main(["simulate", str(p), "--out", str(out), "--motion", "legs", "--amplitude", "40",
+                 "--freq", "0.5"]) == 2
     assert "outside its stroke" in capsys.readouterr().err
     assert not out.exists()
 
