@@ -58,6 +58,7 @@ def test_design_keeps_its_torso_margin_against_the_exact_mesh(fitted):
         assert clear > req.torso_margin - 5e-4, (m, clear)
 
 
+@pytest.mark.slow  # two optimise runs through the CLI (~70 s on the loaded 2-core machine)
 def test_cli_uses_the_recorded_scan_and_refuses_another(fitted, tmp_path, capsys):
     d, f, rings, scan = fitted
     out = tmp_path / "auto"

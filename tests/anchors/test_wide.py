@@ -15,7 +15,9 @@ from brace_design.prescription import Mode, ModulePrescription, Prescription
 
 from .planted import circle_rings, thin_trunk
 
-REQ = Requirements(keepouts=(), surface_distance=thin_trunk)
+# band check off: these test the search's choices; with the callable trunk the band check runs
+# the numpy path (89 s fixture under load); bands have their own tests
+REQ = Requirements(keepouts=(), surface_distance=thin_trunk, band_margin=None)
 SMALL = ModulePrescription((Mode("flexion", 3.0), Mode("axial_rotation", 3.0)))
 PRESC = Prescription("small", SMALL, SMALL)
 

@@ -92,6 +92,7 @@ def test_manifest_and_spec_beside_the_results(local_run, tiny_spec):
     assert run["machine"]["nproc"] >= 1 and run["started_utc"] <= run["ended_utc"]
 
 
+@pytest.mark.slow  # a LocalCluster run (~60 s); test_distributed checks rows against a real cluster
 def test_local_and_dask_give_identical_rows(local_run, dask_run, H):
     a = H.stable_rows(load_results(local_run[0]))
     b = H.stable_rows(load_results(dask_run[0]))
