@@ -568,7 +568,11 @@ def pose_view(design: BraceDesign, pose: BracePose | None = None,
     bend_limit = np.repeat([g.bend_limit for g in geoms], 6)
     torso_cl = None
     if torso is not None:
-        torso_cl = np.concatenate([leg_torso_clearance(g, T[None], T_lower_ring[m], torso.distance,
+        # the trunk follows the rings (kinematics.interference.trunk_points): a module's legs
+        # are measured in trunk coordinates, where its lower ring sits at its fitted pose,
+        # as the optimiser measures them; the scan drawn stays where it was scanned
+        T_trunk = (T_pel, np.asarray(design.rings.mid.T_PR))
+        torso_cl = np.concatenate([leg_torso_clearance(g, T[None], T_trunk[m], torso.distance,
                                                        n_points=torso.n_points)[0]
                                    for m, (g, T) in enumerate(zip(geoms, T_mod))])
 

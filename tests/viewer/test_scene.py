@@ -308,7 +308,8 @@ def test_torso_field_on_an_analytic_cylinder(design, flip, cylinder_field):
         pose = BracePose.from_displacements(design, q_lo, q_up)
         view = sc.update(pose)
         Tm = BraceKinematics.from_design(design).module_poses(pose.T_P_mid, pose.T_P_upper)
-        Tl = [design.rings.pelvic.T_PR, np.asarray(pose.T_P_mid)]
+        # trunk coordinates: each module's lower ring where it was fitted (the trunk follows)
+        Tl = [design.rings.pelvic.T_PR, design.rings.mid.T_PR]
         geoms = (design.lower, design.upper)
         want = np.concatenate([leg_torso_clearance(g, Tm[i][None], Tl[i], td.distance, n_points=21)[0]
                                for i, g in enumerate(geoms)])
