@@ -16,16 +16,24 @@ __all__ = ["actuator_label", "actuator_short", "rings_words", "RING_MOVE", "move
 _L16 = re.compile(r"^L16-(\d+)-(\d+)$")
 
 
-def actuator_label(name: str) -> str:
+def actuator_label(name: str, short: bool = False) -> str:
     """A catalogue code in plain words: ``"L16-100-63"`` -> "the Actuonix L16 with 100 mm stroke
-    and 63:1 gearbox (L16-100-63)"; ``"seed000-210"`` -> "the seed brace's Actuonix 210:1 actuator
-    (seed000-210)"; other names unchanged."""
+    and 63:1 gearbox (L16-100-63)" (``short``: "L16 with 100 mm stroke (L16-100-63)");
+    ``"seed000-210"`` -> "the seed brace's Actuonix 210:1 actuator (seed000-210)" (``short``:
+    without "Actuonix"); other names unchanged."""
     m = _L16.match(name)
     if m:
-        return f"the Actuonix L16 with {m.group(1)} mm stroke and {m.group(2)}:1 gearbox ({name})"
+        return (f"L16 with {m.group(1)} mm stroke ({name})" if short else
+                f"the Actuonix L16 with {m.group(1)} mm stroke and {m.group(2)}:1 gearbox ({name})")
     if name.startswith("seed000-"):
-        return f"the seed brace's Actuonix {name.split('-', 1)[1]}:1 actuator ({name})"
+        return (f"the seed brace's {'' if short else 'Actuonix '}{name.split('-', 1)[1]}:1 "
+                f"actuator ({name})")
     return name
+
+
+def actuator_short(name: str) -> str:
+    """:func:`actuator_label` in few words."""
+    return actuator_label(name, short=True)
 
 
 def pct(v) -> str:
@@ -40,16 +48,6 @@ def move_words(level: str, move_mm: float, window: str = "") -> str:
         return f"{level} ring as fitted"
     return (f"{level} ring {abs(move_mm):.0f} mm {'lower' if move_mm < 0 else 'higher'} than fitted"
             + (f", {window}" if window else ""))
-
-
-def actuator_short(name: str) -> str:
-    """A catalogue code in few words: ``"L16-50-150"`` -> "L16 with 50 mm stroke (L16-50-150)"."""
-    m = _L16.match(name)
-    if m:
-        return f"L16 with {m.group(1)} mm stroke ({name})"
-    if name.startswith("seed000-"):
-        return f"the seed brace's {name.split('-', 1)[1]}:1 actuator ({name})"
-    return name
 
 
 RING_MOVE = re.compile(r"\b(pelvic|mid|upper) ring ([+-]\d+(?:\.\d+)?) mm|\b(pelvic|mid|upper) ring as fitted")
