@@ -46,6 +46,8 @@ SIM_TIMESTEP = 0.001        # s
 
 #: anchor search effort (dimensionless; ~20-90 s on 2 cores at 1.0 for the example torso)
 BUDGET = 1.0
+#: ring/actuator combinations the wider search gives a full search (``anchors.wide.WideOptions``)
+WIDE_TOP_K = 2
 #: meshes with more faces are decimated before fitting
 FACE_BUDGET = 400_000
 #: largest ring semi-axis the fitter accepts (m)

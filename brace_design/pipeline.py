@@ -73,6 +73,7 @@ class PipelineOptions:
     offsets_mm: dict = field(default_factory=dict)  # {level: mm} added to the detected ring levels
     mounts: str = "auto"
     actuators_file: Any = None
+    top_k: int = D.WIDE_TOP_K       # combinations the wider search searches in full
     envelope: str = "plane"
     band_width_mm: float | None = None
     simulate: bool = True
@@ -99,7 +100,7 @@ class PipelineOptions:
                                suggest=self.suggest_actuators, scan_path=scan,
                                prescription=self.prescription, fixed_rings=self.fixed_rings,
                                windows_mm=self.windows_mm, mounts=self.mounts,
-                               actuators_file=self.actuators_file)
+                               actuators_file=self.actuators_file, top_k=self.top_k)
 
     def export(self) -> ExportOptions:
         return ExportOptions()

@@ -114,7 +114,8 @@ def optimise_anchors(rings: RingSet, actuator: ActuatorSpec | str | None = None,
                               "pass actuators in WideOptions(actuators=...) and no task spaces")
         return optimise_brace(rings, scan=scan, prescription=prescription, options=wide, load=load,
                               requirements=requirements, layout=layout, objective=objective,
-                              seed=seed, budget=budget, threads=threads, progress=progress)
+                              seed=seed, budget=budget, threads=threads, polish=polish,
+                              progress=progress)
     t_start = time.perf_counter()
     req = requirements or Requirements()
     req.check()

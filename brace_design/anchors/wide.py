@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..actuators import DEFAULT_ACTUATOR, catalogue, get_actuator
+from ..defaults import WIDE_TOP_K
 from ..errors import DesignError, FitError, ScanError
 from ..model import ActuatorSpec, BraceDesign, CorrectiveLoad, ModuleGeometry, RingSet
 from ..mount_rules import MountRules, export_check
@@ -58,13 +59,17 @@ class WideOptions:
     one n); windows: {level: (z_min, z_max) m above the scan's lowest point} narrowing the
     allowed windows (a fixed ring: equal ends); actuators: the actuators the search may choose
     from (default: the catalogue); mounts: ``"auto"`` (chosen by the result), ``"shared"`` or
-    ``"separate"``; top_k: ring/actuator combinations given the full search."""
+    ``"separate"``; top_k: ring/actuator combinations given the full search; amplitude_fixes:
+    when the prescription is not met, verify the design on lowered amplitudes for the report's
+    "what would make it feasible" (a few dense verifications; batch studies that do not report
+    fixes turn it off)."""
 
     n_heights: int | dict = dataclasses.field(default_factory=lambda: {"pelvic": 3, "mid": 4, "upper": 2})
     windows: dict | None = None
     actuators: tuple | None = None
     mounts: str = "auto"
-    top_k: int = 2
+    top_k: int = WIDE_TOP_K
+    amplitude_fixes: bool = True
 
     def check(self) -> None:
         if self.mounts not in ("auto", "shared", "separate"):
@@ -213,10 +218,11 @@ def optimise_brace(rings: RingSet, *, scan=None, prescription: Prescription | st
                    options: WideOptions | None = None, load: CorrectiveLoad | None = None,
                    requirements: Requirements | None = None, layout: LayoutOptions | None = None,
                    objective: str = "lex", seed: int = 0, budget: float = 1.0, threads: int = 2,
-                   progress=None) -> BraceDesign:
+                   polish: bool = True, progress=None) -> BraceDesign:
     """The wider search (module doc). rings: the fitted rings (their source records the fitted
     heights); scan: the scan in the rings' patient frame (``scans.distance.scan_in_patient_frame``)
     or None (rings fixed, trunk from ``requirements.surface_distance`` or the ring surrogate).
+    polish: each full search ends with the compass polish on the fine pose set (``optimise_anchors``).
     Returns the best design; ``metrics`` add the per-mode reach (``anchors.reach``) and
     ``prescription.met``; ``provenance["wide"]`` holds the candidates, the screening table,
     the searched alternatives, the mount choice and its reason, and the evaluated fixes."""
@@ -310,7 +316,7 @@ def optimise_brace(rings: RingSet, *, scan=None, prescription: Prescription | st
         d = optimise_anchors(rs, a_lo, tasks["lower"], load, task_upper=tasks["upper"],
                              actuator_upper=a_up, requirements=req_run,
                              layout=dataclasses.replace(lay, shared_mid=shared), objective=objective,
-                             seed=run_seed, budget=b_run, threads=threads,
+                             seed=run_seed, budget=b_run, threads=threads, polish=polish,
                              suggest_actuators=False, baseline=starts is None, starts=starts,
                              mount_rules=rules,
                              progress=inner)
@@ -394,7 +400,7 @@ def optimise_brace(rings: RingSet, *, scan=None, prescription: Prescription | st
             fixes.append({"kind": "alternative", "what": words, "met": _value(d)[0] == 2,
                           "scale": rec["scale"], "evaluated": "full search + dense verification"})
     reach_metrics, reach_lines = design_reach(best_d, presc, req)
-    if not met:
+    if not met and opt.amplitude_fixes:
         tick("fixes", 0, 1, float("nan"))
         fixes += _amplitude_fixes(best_d, presc, reach_metrics, req, load)
 

@@ -38,6 +38,9 @@ MOUNTS = typer.Option("auto", "--mounts", help=(
 ACTUATORS_FILE = typer.Option(None, "--actuators-file", help=(
     "TOML/JSON file of extra actuators (SI fields of ActuatorSpec) the search may choose besides "
     "the catalogue."))
+TOP_K = typer.Option(D.WIDE_TOP_K, "--top-k", help=(
+    "Ring/actuator combinations the wider search searches in full, best screened first (1-8; "
+    f"default {D.WIDE_TOP_K}). Fewer is faster and searches less of the design space."))
 SEPARATE_MOUNTS = typer.Option(False, "--separate-mounts", help="Same as --mounts separate (24 "
                                "mounting parts instead of 18)")
 
@@ -81,6 +84,7 @@ def register(app: typer.Typer) -> None:
         upper_window_mm: Optional[str] = UPPER_WINDOW,
         mounts: str = MOUNTS,
         actuators_file: Optional[Path] = ACTUATORS_FILE,
+        top_k: int = TOP_K,
         asymmetric: bool = typer.Option(False, "--asymmetric", help="No sagittal mirror symmetry"),
         hole_pitch_mm: Optional[float] = typer.Option(None, "--hole-pitch-mm", help="Discrete "
                                                       "holes at this pitch along the rings"),
@@ -121,6 +125,6 @@ def register(app: typer.Typer) -> None:
             band_margin_mm=band_margin_mm, min_inv_kappa=min_inv_kappa,
             bend_limit_deg=bend_limit_deg, no_keepouts=no_keepouts, accept_partial=accept_partial,
             suggest=not no_suggest, scan_path=scan, no_scan=no_scan, prescription=prescription,
-            fixed_rings=fixed_rings, mounts=mounts, actuators_file=actuators_file,
+            fixed_rings=fixed_rings, mounts=mounts, actuators_file=actuators_file, top_k=top_k,
             windows_mm=windows_mm(pelvic_window_mm, mid_window_mm, upper_window_mm))
         optimise(rings, out, opts, quiet=quiet)

@@ -12,7 +12,7 @@ from ..pipeline import PipelineOptions, run_pipeline
 from ..stages.options import MAX_BUDGET
 from .common import FORCE_HELP
 from .fit import BAND_WIDTH, ENVELOPE, MID_WINDOW, PELVIC_WINDOW, UPPER_WINDOW, _pictures, windows_mm
-from .optimise import ACTUATORS_FILE, FIXED_RINGS, MOUNTS, PRESCRIPTION, SEPARATE_MOUNTS
+from .optimise import ACTUATORS_FILE, FIXED_RINGS, MOUNTS, PRESCRIPTION, SEPARATE_MOUNTS, TOP_K
 
 
 def register(app: typer.Typer) -> None:
@@ -46,6 +46,7 @@ def register(app: typer.Typer) -> None:
         mounts: str = MOUNTS,
         separate_mounts: bool = SEPARATE_MOUNTS,
         actuators_file: Optional[Path] = ACTUATORS_FILE,
+        top_k: int = TOP_K,
         envelope: str = ENVELOPE,
         band_width_mm: Optional[float] = BAND_WIDTH,
         simulate: bool = typer.Option(True, help="validate in the MuJoCo simulation"),
@@ -64,7 +65,7 @@ def register(app: typer.Typer) -> None:
             prescription=prescription, fixed_rings=fixed_rings,
             windows_mm=windows_mm(pelvic_window_mm, mid_window_mm, upper_window_mm),
             mounts="separate" if separate_mounts else mounts, actuators_file=actuators_file,
-            envelope=envelope, band_width_mm=band_width_mm),
+            top_k=top_k, envelope=envelope, band_width_mm=band_width_mm),
             fit_pictures=_pictures, force=force, patient_id=patient_id)
         typer.echo("")
         for c in res.checks:

@@ -102,7 +102,7 @@ def optimise_design(rings: model.RingSet, options: OptimiseOptions | None = None
         design = optimise_anchors(rings, prescription=o.prescription, wide=o.wide(), scan=scan,
                                   requirements=req, layout=o.layout(), objective=o.objective,
                                   seed=o.seed, budget=o.budget, threads=o.threads,
-                                  progress=progress)
+                                  polish=o.polish, progress=progress)
     else:
         # the printed mounts' rule set bounds this search too, so its designs export
         req = dataclasses.replace(req, limits=fixed_search_limits(o, req))

@@ -210,7 +210,10 @@ class OptimiseOptions:
     {level: (lo, hi) mm above the scan's lowest point} narrowing the ring windows. mounts:
     ``auto`` | ``shared`` | ``separate`` (``separate_mounts=True`` means ``separate``).
     actuators_file: a TOML/JSON actuator file whose entries the wider search may choose besides
-    the catalogue; ``actuator`` given with the wider search fixes both modules' actuator.
+    the catalogue; ``actuator`` given with the wider search fixes both modules' actuator. top_k:
+    ring/actuator combinations the wider search gives a full search (1..8; fewer: faster, a
+    narrower search). amplitude_fixes: the wider search verifies lowered amplitudes when the
+    prescription is not met (the report's fixes; sweeps, which do not report them, skip it).
     """
 
     actuator: Any = None
@@ -241,6 +244,8 @@ class OptimiseOptions:
     windows_mm: dict = field(default_factory=dict)
     mounts: str = "auto"
     actuators_file: Any = None
+    top_k: int = D.WIDE_TOP_K
+    amplitude_fixes: bool = True
 
     def __post_init__(self) -> None:
         _seed(self)
@@ -253,6 +258,8 @@ class OptimiseOptions:
         _number(self, "budget", 0.0, MAX_BUDGET, lo_open=True,
                 why=f"1 is the default effort, {MAX_BUDGET:g} ten times it; the search time grows with it")
         _number(self, "task_scale", 0.0, 10.0, lo_open=True, flag="task scale")
+        _number(self, "top_k", 1, 8, integer=True,
+                why="ring/actuator combinations searched in full; each costs about a search")
         _opt_number(self, "hole_pitch_mm", 0.0, 200.0, lo_open=True)
         for name in ("stroke_margin_mm", "leg_margin_mm", "torso_margin_mm"):
             _number(self, name, 0.0, 100.0, lo_open=True)
@@ -291,7 +298,8 @@ class OptimiseOptions:
         else:
             acts = None
         return WideOptions(windows=windows_m(self.windows_mm) or None, actuators=acts,
-                           mounts=self.mounts)
+                           mounts=self.mounts, top_k=self.top_k,
+                           amplitude_fixes=self.amplitude_fixes)
 
     def requirements(self, surface_distance=None):
         """``anchors.requirements.Requirements`` in SI."""

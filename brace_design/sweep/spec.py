@@ -32,6 +32,7 @@ import tomli_w
 from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, StrictBool,
                       StrictStr, StringConstraints, TypeAdapter, ValidationError, create_model)
 
+from ..defaults import WIDE_TOP_K
 from ..errors import BraceDesignError
 from ..io import resolve_named_scan, sha256_file
 
@@ -56,7 +57,7 @@ TORSO_NOTE_COLUMNS = ("torso_model_requested", "torso_model_note")
 DEFAULT_PRESCRIPTION = "default"
 #: the wider search's full searches per case (``anchors.wide.WideOptions.top_k``, as
 #: ``brace-design optimise``); not part of the case id at this value
-DEFAULT_WIDE_TOP_K = 2
+DEFAULT_WIDE_TOP_K = WIDE_TOP_K
 #: the anchor searches a case may run (see DesignSpace)
 SEARCHES = ("fixed", "wide")
 
