@@ -170,17 +170,6 @@ def _scan_field(case, rings, scan, limits):
     return scan_trunk_distance(scan, rings, limits)
 
 
-@dataclasses.dataclass(frozen=True)
-class _CaseOptions(OptimiseOptions):
-    """The optimise stage's options plus the wider search's ``top_k`` (the stage keeps
-    ``anchors.wide.WideOptions``' default; a sweep case may lower it: ``wide_top_k``)."""
-
-    top_k: int = DEFAULT_WIDE_TOP_K
-
-    def wide(self):
-        return dataclasses.replace(super().wide(), top_k=self.top_k)
-
-
 def design_case(case, rings, requirements=None, scan=None):
     """The optimise stage (:func:`brace_design.stages.optimise.optimise_design`, as ``run`` and
     ``optimise`` call it) with the case's settings; threads=1: parallelism is across cases. A
@@ -197,7 +186,8 @@ def design_case(case, rings, requirements=None, scan=None):
         raise DesignError("search 'wide' needs the patient's scan (this rings.json records none "
                           "found unchanged); use search = 'fixed' or give the scan")
     acts = {m: ActuatorSpec(**case.run["actuators"][m]) for m in ("lower", "upper")}
-    opts = _CaseOptions(top_k=int(ins.get("wide_top_k", DEFAULT_WIDE_TOP_K)),actuator=acts["lower"], actuator_upper=acts["upper"],
+    opts = OptimiseOptions(top_k=int(ins.get("wide_top_k", DEFAULT_WIDE_TOP_K)),
+                           actuator=acts["lower"], actuator_upper=acts["upper"],
                            seed=ins["seed"], budget=ins["budget"], objective=ins["objective"],
                            task_scale=ins["task_scale"], separate_mounts=not ins["shared_mid"],
                            asymmetric=not ins["symmetric"],
@@ -205,7 +195,7 @@ def design_case(case, rings, requirements=None, scan=None):
                            accept_partial=True, suggest=ins["suggest_actuators"],
                            polish=ins["polish"], baseline=ins["baseline"], threads=1,
                            prescription=ins.get("prescription") or "default",
-                           fixed_rings=not wide,
+                           fixed_rings=not wide, amplitude_fixes=False,  # rows hold no fixes
                            mounts="shared" if ins["shared_mid"] else "separate")
     return optimise_design(rings, opts, requirements=requirements or opts.requirements(),
                            scan=scan if wide else None)
@@ -296,6 +286,37 @@ WORKER_THREADS_VAR = "BRACE_DESIGN_WORKER_THREADS"
 
 _THREADS_SET: list = []
 
+#: glibc ``mallopt`` parameters (malloc.h) and the values a sweep worker runs with: arrays up to
+#: 32 MiB (the largest mmap threshold glibc accepts) come from the heap, and up to 256 MiB of
+#: freed heap stays with the process
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+ALLOCATOR_SETTINGS = {_M_TRIM_THRESHOLD: 256 << 20, _M_MMAP_THRESHOLD: 32 << 20}
+
+
+def tune_allocator() -> bool:
+    """Keep a case's large temporary arrays on the heap in this process (glibc ``mallopt``):
+    True when set, False where there is no glibc (macOS, Windows, musl: nothing to undo).
+
+    Dask's nannies start their workers with ``MALLOC_TRIM_THRESHOLD_=65536`` (to hand memory
+    back to the OS), which also fixes glibc's mmap threshold at 128 KiB: every array the dense
+    verification makes (MBs, thousands per case) is then a fresh mmap whose pages fault in
+    again. Measured on 2 cores: the verification's pose checks took 1.9-2.1x the CPU under that
+    setting, and a Dask worker's case 107 CPU-s against 62 serial; with these settings the
+    same checks ran at the default's speed. Set once per worker process, for every executor,
+    so a worker on a user's cluster runs its cases as fast as the local pool."""
+    import ctypes
+    import ctypes.util
+
+    name = ctypes.util.find_library("c")
+    try:
+        libc = ctypes.CDLL(name) if name else None
+        mallopt = libc.mallopt if libc is not None else None
+    except (OSError, AttributeError):
+        return False
+    if mallopt is None:
+        return False
+    return all(mallopt(k, v) == 1 for k, v in ALLOCATOR_SETTINGS.items())
+
 
 def worker_threads() -> int:
     """Compute threads per worker process: ``$BRACE_DESIGN_WORKER_THREADS`` or 1."""
@@ -333,6 +354,7 @@ def limit_threads() -> dict:
             threadpool_limits(limits=n)      # not a context: the limit stays for the process
         except ImportError:                  # pragma: no cover - in the sweep extra
             pass
+        tune_allocator()
         _THREADS_SET.append(n)
     try:
         from threadpoolctl import threadpool_info
@@ -346,12 +368,15 @@ class serial_threads:
     threads while the serial executor runs cases in it, restored after (the caller's process
     keeps its own settings). The serial executor is the baseline a parallel run is measured
     against: it runs each case with the same one compute thread a pool or Dask worker gives it,
-    so its rows are the workers' rows and a speed-up is per core, not per thread."""
+    so its rows are the workers' rows and a speed-up is per core, not per thread. The allocator
+    settings of a worker (:func:`tune_allocator`) are applied too, and stay: glibc cannot hand
+    back the previous ones."""
 
     def __init__(self):
         self._limits = None
 
     def __enter__(self):
+        tune_allocator()
         try:
             from threadpoolctl import threadpool_limits
         except ImportError:                  # pragma: no cover - in the sweep extra
