@@ -75,6 +75,14 @@ def _kernel():
     return kernel
 
 
+def _writable(x) -> np.ndarray:
+    """x as a C-contiguous, writeable float64 array (a copy only when it is not one already).
+    numba compiles one signature per read-only flag of each array argument (~14 s each): the
+    kernel's float inputs are always passed writeable so that a fresh checkout compiles it once."""
+    x = np.ascontiguousarray(x, float)
+    return x if x.flags.writeable else x.copy()
+
+
 def _kernel_torso(trunk) -> tuple | None:
     """The trunk model as ``anchors.kernel.evaluate_module``'s torso arguments (kind, grid,
     origin, upper corner, spacing, zs, cx, cy, aa, bb), or None for a model it does not know
@@ -88,8 +96,10 @@ def _kernel_torso(trunk) -> tuple | None:
     no_grid = np.zeros((2, 2, 2), np.float32)
     no_grid.setflags(write=False)       # the field's grid is read-only: one compiled signature
     if isinstance(trunk, TrunkDistanceField):
-        return (kernel.TORSO_GRID, np.ascontiguousarray(trunk.values, np.float32),
-                np.asarray(trunk.origin, float), np.asarray(trunk.upper, float), float(trunk.spacing),
+        grid = np.ascontiguousarray(trunk.values, np.float32).view()
+        grid.setflags(write=False)      # read-only like ``no_grid`` whatever the field holds
+        return (kernel.TORSO_GRID, grid,
+                _writable(trunk.origin), _writable(trunk.upper), float(trunk.spacing),
                 none3, none3, none3, none3, none3)
     if isinstance(trunk, RingSurrogate):
         return (kernel.TORSO_RINGS, no_grid, none3, none3, 1.0,
@@ -317,8 +327,7 @@ class ModuleProblem:
     def _raw_kernel(self, A: np.ndarray, B: np.ndarray):
         """:meth:`_raw_numpy` by the compiled kernel (``anchors.kernel.evaluate_module``)."""
         act, req = self.act, self.req
-        A = np.ascontiguousarray(A, float)
-        B = np.ascontiguousarray(B, float)
+        A, B = _writable(A), _writable(B)
         P, N = A.shape[0], self.q.shape[0]
         raw = np.empty((P, N, 7))
         tau_max = np.empty((P, N))

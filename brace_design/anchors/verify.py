@@ -157,7 +157,9 @@ def verify_module(geom: ModuleGeometry, task: TaskSpace, req: Requirements, trun
             lo, hi = (mid, hi) if passes(mid) else (lo, mid)
         return lo
 
-    q, ch = at(claimed_scale, details=not bisect)
+    # at a claimed full scale a passing check is the final one: take its details at once
+    full_details = not bisect or claimed_scale >= 1.0
+    q, ch = at(claimed_scale, details=full_details)
     failures = []
     for k, name in enumerate(CONSTRAINTS):
         i = int(np.argmin(ch.margins[:, k]))
@@ -179,7 +181,8 @@ def verify_module(geom: ModuleGeometry, task: TaskSpace, req: Requirements, trun
         return Verification(float("nan"), claimed_scale, failures, {}, [], ch, q, len(q))
     else:
         s = edge(0.0, claimed_scale) if passes(0.0) else 0.0
-    q, ch = at(s)
+    if not (full_details and s == claimed_scale):
+        q, ch = at(s)
     worst = {}
     for k, name in enumerate(CONSTRAINTS):
         i = int(np.argmin(ch.margins[:, k]))

@@ -243,13 +243,16 @@ def trunk_points(X: np.ndarray, R: np.ndarray, p: np.ndarray, R_home: np.ndarray
     R = np.asarray(R, float)
     extra = X.ndim - 2
     Rq = R @ np.asarray(R_home, float).T                                # (N, 3, 3)
-    Rq = Rq.reshape(Rq.shape[:1] + (1,) * extra + (3, 3))
+    # row vectors times Rq^T as a batched matmul over each pose's points: ~3x faster than the
+    # broadcast einsum on a verification's 2560 poses (most of the leg-torso check's time)
+    RqT = np.swapaxes(Rq, -1, -2).reshape(Rq.shape[:1] + (1,) * max(extra - 1, 0) + (3, 3))
     pp = np.asarray(p, float).reshape((len(R),) + (1,) * extra + (3,))
     p0 = np.asarray(p_home, float)
     zh = max(float(p0[2]), 1e-9)
     x = X
     for _ in range(iterations):
-        d = pp + np.einsum("...ij,...j->...i", Rq, x - p0) - x
+        y = x - p0
+        d = pp + ((y[:, None, :] @ RqT)[:, 0] if extra == 0 else y @ RqT) - x
         t = np.clip(x[..., 2:3] / zh, 0.0, 1.0)
         x = X - t * d
     return x
@@ -334,6 +337,17 @@ def segment_band_distance(S: np.ndarray, E: np.ndarray, a: float, b: float, thic
     lo = np.clip(np.minimum(s0, s1), 0.0, 1.0)
     hi = np.clip(np.maximum(s0, s1), 0.0, 1.0)
     near = np.where(flat, np.abs(zS) <= hw + reach, hi > lo)
+    gap = np.minimum(np.abs(zS), np.abs(E[..., 2])) - hw
+    # only the segments that come within reach of the band's height are sampled (most legs are
+    # far from most bands); the others keep their vertical gap
+    k_near = np.flatnonzero(near)
+    if len(k_near) < near.size:
+        out = gap.ravel().copy()
+        if len(k_near):
+            flat_S, flat_E = S.reshape(-1, 3)[k_near], E.reshape(-1, 3)[k_near]
+            out[k_near] = segment_band_distance(flat_S, flat_E, a, b, thickness, band_width, reach,
+                                                n_points, refine)
+        return out.reshape(near.shape)
     t = np.linspace(0.0, 1.0, n_points)
     s = lo[..., None] + (hi - lo)[..., None] * t                         # (..., n)
     D = E - S
@@ -361,7 +375,6 @@ def segment_band_distance(S: np.ndarray, E: np.ndarray, a: float, b: float, thic
             f1, f2 = np.where(left, fn, f2), np.where(left, f1, fn)
             x1, x2 = n1, n2
         d = np.where(d < reach, np.minimum(d, np.minimum(f1, f2)), d)
-    gap = np.minimum(np.abs(zS), np.abs(E[..., 2])) - hw
     return np.where(near, d, gap)
 
 
