@@ -13,11 +13,16 @@ import pytest
 _ROOT = Path(__file__).parent
 
 #: files sharing an expensive session fixture: one work unit, so the fixture is built once
-#: (sweep: the tiny local sweep ``local_run``)
+#: (sweep: the tiny local sweep ``local_run``; parts: the printed variants of
+#: ``tests/parts/conftest.py``, ~6-12 s each)
 SHARED_UNITS = {
     "tests/sweep/test_run.py": "tests/sweep [local_run]",
     "tests/sweep/test_cli_sweep.py": "tests/sweep [local_run]",
     "tests/sweep/test_resume.py": "tests/sweep [local_run]",
+    "tests/parts/test_parts.py": "tests/parts [variants]",
+    "tests/parts/test_export_check.py": "tests/parts [variants]",
+    "tests/parts/test_kit.py": "tests/parts [variants]",
+    "tests/parts/test_actuator_body.py": "tests/parts [variants]",
 }
 
 #: rough cost (CPU s on 2 cores) of the heaviest work units, heaviest first. Only the order in
@@ -26,12 +31,10 @@ SHARED_UNITS = {
 UNIT_COST = {
     "tests/test_pipeline.py": 130,
     "tests/sweep [local_run]": 95,
-    "tests/anchors/test_optimise.py": 80,
-    "tests/parts/test_parts.py": 45,
-    "tests/sweep/test_distributed.py": 45,
-    "tests/parts/test_export_check.py": 40,
+    "tests/parts [variants]": 85,
+    "tests/anchors/test_optimise.py": 70,
+    "tests/sweep/test_distributed.py": 40,
     "tests/viewer/test_torso_agreement.py": 25,
-    "tests/parts/test_kit.py": 22,
     "tests/browser/test_viewer.py": 20,        # chromium's own processes: wall, not this CPU
     "tests/anchors/test_wide.py": 17,
     "tests/sweep/test_population.py": 17,

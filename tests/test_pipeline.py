@@ -19,12 +19,13 @@ EXAMPLE = Path(__file__).resolve().parents[1] / "scans" / "example_torso.ply"
 @pytest.fixture(scope="module")
 def short_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("run") / "example"
-    # one run for every test here: the default wider search (ring heights in their windows,
-    # actuator per module), the smallest budget that runs every step; separate middle mounts:
-    # at this small budget the shared mounts' two joints clash (the printed-mount rule
-    # 'joint_clash'), and these tests need a kit
+    # one run for every test here: the wider search (ring heights in their windows, actuator per
+    # module) with one full search (top_k 1; the default searches two combinations the same
+    # way), the smallest budget that runs every step; separate middle mounts: at this small
+    # budget the shared mounts' two joints clash (the printed-mount rule 'joint_clash'), and
+    # these tests need a kit
     opts = pipeline.PipelineOptions(budget=0.01, sim_duration_s=0.3, suggest_actuators=False,
-                                    mounts="separate")
+                                    mounts="separate", top_k=1)
     return out, pipeline.run_pipeline(EXAMPLE, out, opts, fit_pictures=_pictures)
 
 
@@ -55,6 +56,9 @@ def test_every_stage_writes_its_folder_and_the_report(short_run):
     assert c["passed"] == (design["metrics"]["prescription.met"] == 1.0)
     # the wider search: run.json says whether it moved the rings and which rings to build
     assert doc["options"]["fixed_rings"] is False and doc["options"]["prescription"] == "default"
+    # top_k 1: every full search was of the best screened combination
+    assert doc["options"]["top_k"] == 1
+    assert {r["top_index"] for r in design["provenance"]["wide"]["searched"]} == {0}
     moved = any(abs(v) > 0.005 for v in doc["rings"]["moves_mm"].values())
     assert doc["rings"]["match_1_rings"] == (not moved)
     assert doc["rings"]["design_rings"] == ("2_design/design.json" if moved else "1_rings/rings.json")
