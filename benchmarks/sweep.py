@@ -1,7 +1,7 @@
 """Sweep throughput benchmark: cases/hour serial vs local pool vs Dask LocalCluster.
 
 Run: ``python benchmarks/sweep.py [--cases N] [--search wide|fixed] [--budget B] [--workers W]
-[--out FILE]``. One grid of synthetic patients is run three times into fresh folders:
+[--no-polish] [--out FILE]``. One grid of synthetic patients is run three times into fresh folders:
 ``executor="serial"`` (this process, one case at a time, its BLAS pools held at one thread and
 the search at ``threads=1``: the baseline), ``"local"`` (spawn process pool of W workers, one
 compute thread each) and ``"dask"`` (a LocalCluster of W single-threaded worker processes, each
@@ -12,7 +12,8 @@ the differing columns are listed and the script exits 1 if any differ.
 Cases: by default a slice of ``brace-design population``'s default study: N/2 statures (P10-P90)
 of 15-year-old girls x the population's two actuators (L16-50-150, L16-100-150), the wider search
 (ring heights move; ``search = "wide"``, one full search per case: ``wide_top_k = 1``), the
-default prescription, budget 0.02, no polish. The
+default prescription, budget 0.02, the compass polish on (``--no-polish``: off, ~half the
+cost per case). The
 fitted rings as they are (``--search fixed``) leave no room for the legs at home on these
 patients: every fixed case verifies at scale 0 after its search, so a fixed grid measures
 a search that finds nothing; it is ~5x cheaper per case and kept as an option. Two actuators per
@@ -33,8 +34,8 @@ worker's case CPU; and a *CPU-bound estimate* of the ratio to serial on an idle 
 show in wall time but which its CPU accounting still gives. The load average (1 min) before and
 after each run is printed: the machine may be shared, and a wall-time ratio measured while other
 work ran is not the executors' own. Default 12 wide cases (~62 CPU s each): ~25 min on 2 idle
-cores (serial ~12.5 min, each parallel run ~6.5 min); ``--search fixed`` (~20 CPU s each): ~8
-min. Writes benchmarks/results/sweep.txt (or --out).
+cores (serial ~12.5 min, each parallel run ~6.5 min); ``--no-polish`` (~30 CPU s each): ~13 min;
+``--search fixed`` (~20 CPU s each): ~8 min. Writes benchmarks/results/sweep.txt (or --out).
 """
 
 from __future__ import annotations
@@ -69,7 +70,7 @@ search = ["{search}"]
 {task}
 [optimiser]
 budget = {budget}
-polish = false
+polish = {polish}
 seeds = [0]
 {top_k}
 [output]
@@ -103,7 +104,7 @@ print(time.perf_counter() - t)
 """
 
 
-def spec_text(cases: int, search: str, budget: float) -> str:
+def spec_text(cases: int, search: str, budget: float, polish: bool = True) -> str:
     n_pat = max(1, math.ceil(cases / len(ACTUATORS)))
     stature = "[50]" if n_pat == 1 else f"{{min = 10, max = 90, n = {n_pat}}}"
     # the fixed search has no prescription of its own here: the sweep's usual task scale 0.3
@@ -111,7 +112,7 @@ def spec_text(cases: int, search: str, budget: float) -> str:
     acts = "[" + ", ".join(f'"{a}"' for a in ACTUATORS) + "]"
     top_k = "wide_top_k = 1" if search == "wide" else ""      # the population's default
     return SPEC.format(stature=stature, actuators=acts, search=search, task=task, budget=budget,
-                       top_k=top_k)
+                       top_k=top_k, polish=str(polish).lower())
 
 
 def warm_kernel_cache() -> float:
@@ -175,10 +176,12 @@ def main() -> None:
     ap.add_argument("--search", choices=("wide", "fixed"), default="wide")
     ap.add_argument("--budget", type=float, default=0.02)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--no-polish", action="store_true",
+                    help="cases without the compass polish (the population's default polishes)")
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results"
                     / "sweep.txt")
     a = ap.parse_args()
-    spec = SweepSpec.from_toml_text(spec_text(a.cases, a.search, a.budget))
+    spec = SweepSpec.from_toml_text(spec_text(a.cases, a.search, a.budget, not a.no_polish))
     cases = spec.cases()[:a.cases]
     root = Path(tempfile.mkdtemp(prefix="sweep_bench_"))
     load0 = os.getloadavg()
@@ -226,7 +229,7 @@ def main() -> None:
         f"sweep: {len(cases)} cases = 15 y girls (stature P10-P90) x {', '.join(ACTUATORS)}, "
         f"search {a.search}" + (" (wide_top_k 1)" if a.search == "wide" else "") + ", "
         + ("task scale 0.3" if a.search == "fixed" else "default prescription")
-        + f", budget {a.budget:g}, no polish, seed 0; numba kernel cache warmed untimed "
+        + f", budget {a.budget:g}, {'no polish' if a.no_polish else 'polish'}, seed 0; numba kernel cache warmed untimed "
         f"({t_warm:.0f} s); wall time includes pool / cluster start-up",
         "threads: every case's search runs threads=1; serial holds this process's BLAS/OpenMP "
         "pools at 1 thread meanwhile; pool and Dask workers are pinned to 1 (env + threadpoolctl); "

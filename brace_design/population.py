@@ -84,7 +84,7 @@ class PopulationOptions:
     prescriptions: tuple = ("default",)
     search: str = "wide"
     budget: float = 0.02
-    polish: bool = False
+    polish: bool = True
     torso_model: str = "auto"
     top_k: int = 1
 

@@ -14,7 +14,7 @@ _ROOT = Path(__file__).parent
 
 #: files sharing an expensive session fixture: one work unit, so the fixture is built once
 #: (sweep: the tiny local sweep ``local_run``; parts: the printed variants of
-#: ``tests/parts/conftest.py``, ~6-12 s each)
+#: ``tests/parts/conftest.py``, ~6-12 s each; the sim and viewer kit ``baseline_parts`` below)
 SHARED_UNITS = {
     "tests/sweep/test_run.py": "tests/sweep [local_run]",
     "tests/sweep/test_cli_sweep.py": "tests/sweep [local_run]",
@@ -23,6 +23,8 @@ SHARED_UNITS = {
     "tests/parts/test_export_check.py": "tests/parts [variants]",
     "tests/parts/test_kit.py": "tests/parts [variants]",
     "tests/parts/test_actuator_body.py": "tests/parts [variants]",
+    "tests/sim/test_dynamics.py": "tests [baseline_parts]",
+    "tests/viewer/test_load.py": "tests [baseline_parts]",
 }
 
 #: rough cost (CPU s on 2 cores) of the heaviest work units, heaviest first. Only the order in
@@ -40,7 +42,7 @@ UNIT_COST = {
     "tests/sweep/test_population.py": 17,
     "tests/scans/test_load.py": 13,
     "tests/fitting/test_rings.py": 12,
-    "tests/sim/test_dynamics.py": 11,
+    "tests [baseline_parts]": 25,
 }
 
 

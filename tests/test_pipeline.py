@@ -23,9 +23,11 @@ def short_run(tmp_path_factory):
     # module) with one full search (top_k 1; the default searches two combinations the same
     # way), the smallest budget that runs every step; separate middle mounts: at this small
     # budget the shared mounts' two joints clash (the printed-mount rule 'joint_clash'), and
-    # these tests need a kit
+    # these tests need a kit. The flexion preset (+-6 deg flexion and lateral bending), which
+    # this search meets: the path of a met prescription end to end (no fixes to evaluate; the
+    # fixes of a design short of its prescription are tests/anchors/test_wide.py's)
     opts = pipeline.PipelineOptions(budget=0.01, sim_duration_s=0.3, suggest_actuators=False,
-                                    mounts="separate", top_k=1)
+                                    mounts="separate", top_k=1, prescription="flexion")
     return out, pipeline.run_pipeline(EXAMPLE, out, opts, fit_pictures=_pictures)
 
 
@@ -51,14 +53,19 @@ def test_every_stage_writes_its_folder_and_the_report(short_run):
         assert c["passed"] == (design["metrics"][f"{m}.scale"] >= 1.0)
         assert f"{100 * design['metrics'][f'{m}.scale']:.0f}%" in c["detail"]
         # the required ranges come from the prescription, the reach is per mode and axis
-        assert "lateral shift +-20 mm" in c["detail"] and "reach per mode and axis" in c["detail"]
+        assert "flexion +-6 deg" in c["detail"] and "reach per mode and axis" in c["detail"]
     c = next(c for c in doc["checks"] if c["name"] == "prescription")
     assert c["passed"] == (design["metrics"]["prescription.met"] == 1.0)
     # the wider search: run.json says whether it moved the rings and which rings to build
-    assert doc["options"]["fixed_rings"] is False and doc["options"]["prescription"] == "default"
+    assert doc["options"]["fixed_rings"] is False and doc["options"]["prescription"] == "flexion"
     # top_k 1: every full search was of the best screened combination
     assert doc["options"]["top_k"] == 1
-    assert {r["top_index"] for r in design["provenance"]["wide"]["searched"]} == {0}
+    searched = design["provenance"]["wide"]["searched"]
+    assert {r["top_index"] for r in searched} == {0}
+    # the flexion preset is met (after the one continuation): no fixes are listed, and the
+    # search stopped there
+    assert design["metrics"]["prescription.met"] == 1.0, design["provenance"]["wide"]["reach_lines"]
+    assert len(searched) <= 2 and not design["provenance"]["wide"]["fixes"]
     moved = any(abs(v) > 0.005 for v in doc["rings"]["moves_mm"].values())
     assert doc["rings"]["match_1_rings"] == (not moved)
     assert doc["rings"]["design_rings"] == ("2_design/design.json" if moved else "1_rings/rings.json")
@@ -213,7 +220,7 @@ def test_the_wider_search_chose_rings_actuators_and_mounts(short_run):
     assert checks["prescription"].passed == (d.metrics["prescription.met"] == 1.0)
     assert "rings moved" in checks["prescription"].detail or all(
         abs(h[k] - fitted[k]) < 1e-6 for k in h)
-    assert "of +-20 mm" in checks["upper module task space"].detail   # per-axis reach
+    assert "of +-6 deg" in checks["upper module task space"].detail   # per-axis reach
 
 
 def test_optimise_cli_runs_the_wider_search_by_default(short_run, tmp_path, monkeypatch):

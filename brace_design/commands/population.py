@@ -49,7 +49,7 @@ def run_population_cmd(out: Path, *, n: int = 40, seed: int = 0, ages: str = "10
                        scan_front: Optional[str] = None, actuators: tuple = (),
                        actuators_file: Optional[Path] = None, mounts: tuple = (),
                        prescriptions: tuple = (), search: str = "wide", budget: float = 0.02,
-                       top_k: int = 1, dask: Optional[str] = None, workers: Optional[int] = None,
+                       top_k: int = 1, polish: bool = True, dask: Optional[str] = None, workers: Optional[int] = None,
                        resume: bool = False, quiet: bool = False, console=None) -> dict:
     """The command's body as a function (CLI, tests). Returns ``run_population``'s dict."""
     from rich.console import Console
@@ -76,7 +76,7 @@ def run_population_cmd(out: Path, *, n: int = 40, seed: int = 0, ages: str = "10
             actuators=tuple(actuators) or d.actuators,
             actuators_file=str(Path(actuators_file).absolute()) if actuators_file else None,
             mounts=tuple(mounts) or d.mounts, prescriptions=tuple(prescriptions) or d.prescriptions,
-            search=search, budget=budget, top_k=top_k)
+            search=search, budget=budget, top_k=top_k, polish=polish)
         check_out_dir(out, resume)  # before any work
     if not quiet:
         console.print(f"population: {opts.n} synthetic patients (seed {opts.seed})"
@@ -135,6 +135,9 @@ def register(app: typer.Typer) -> None:
         top_k: int = typer.Option(1, "--top-k", help="Wide search: ring combinations per "
                                   "design given a full verified search (optimise uses 2; 1 is "
                                   "~1/3 faster, its shares a lower bound)"),
+        polish: bool = typer.Option(True, "--polish/--no-polish", help="End each search with "
+                                    "the compass polish on the fine pose set (--no-polish: ~half "
+                                    "the time per case, far smaller reach at these budgets)"),
         dask: Optional[str] = typer.Option(None, "--dask", help="Run on a Dask cluster: a "
                                            "scheduler address (tcp://host:8786) or local-cluster"),
         workers: Optional[int] = typer.Option(None, "--workers", "-j", min=1,
@@ -151,5 +154,6 @@ def register(app: typer.Typer) -> None:
                            scan_units=scan_units, scan_up=scan_up, scan_front=scan_front,
                            actuators=tuple(actuator), actuators_file=actuators_file,
                            mounts=tuple(mounts), prescriptions=tuple(prescription),
-                           search=search, budget=budget, top_k=top_k, dask=dask, workers=workers,
+                           search=search, budget=budget, top_k=top_k, polish=polish, dask=dask,
+                           workers=workers,
                            resume=resume, quiet=quiet)

@@ -19,7 +19,7 @@ from brace_design.scans.synthetic import anthropometric_params
 from brace_design.sweep.spec import STATURE_SD
 
 ARGS = ["--n", "2", "--seed", "7", "--actuator", "L16-50-150", "--search", "fixed",
-        "--budget", "0.0001", "--max-shift", "10", "--max-rotation", "5", "--workers", "2", "-q"]
+        "--budget", "0.0001", "--no-polish", "--max-shift", "10", "--max-rotation", "5", "--workers", "2", "-q"]
 
 
 @pytest.fixture(scope="module")
