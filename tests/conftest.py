@@ -6,6 +6,8 @@ into a node-id attribute pytest no longer reads), so ``make test`` runs ``--dist
 :class:`HeaviestFirst`: the files that share a session fixture go to one worker together, and
 the heaviest units start first so both workers stay busy to the end."""
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -82,6 +84,60 @@ def pytest_collection_modifyitems(config, items):
         item.add_marker(pytest.mark.xdist_group(group))
 
 
+#: snippets that compile each numba kernel family of the package (its on-disk cache)
+_WARM = {
+    "anchors/kernel.py": (
+        "import numpy as np\n"
+        "from brace_design.actuators import get_actuator\n"
+        "from brace_design.anchors.fast import ModuleProblem\n"
+        "from brace_design.anchors.requirements import (Requirements, module_wrenches,\n"
+        "                                               trunk_distance)\n"
+        "from brace_design.examples import girl_158_rings\n"
+        "from brace_design.model import CorrectiveLoad, TaskSpace\n"
+        "r = girl_158_rings()\n"
+        "p = ModuleProblem(r, 'lower', get_actuator('L16-50-150'), TaskSpace(scale=0.3),\n"
+        "                  module_wrenches(r, CorrectiveLoad())['lower'], Requirements(),\n"
+        "                  trunk_distance(r))\n"
+        "A = np.zeros((1, 6, 3)); A[0, :, 0] = np.linspace(-.1, .1, 6)\n"
+        "p._raw_kernel(A, A.copy())\n"),
+    "kinematics/fk_kernel.py": (
+        "from brace_design.anchors.baseline import symmetric_design\n"
+        "from brace_design.examples import girl_158_rings\n"
+        "from brace_design.kinematics.fk import forward_kinematics\n"
+        "from brace_design.kinematics.stewart import leg_state\n"
+        "g = symmetric_design(girl_158_rings()).lower\n"
+        "L = leg_state(g.p_base, g.p_platform, g.T_home).L\n"
+        "forward_kinematics(g.p_base, g.p_platform, L[None], g.T_home)\n"),
+}
+
+
+def _kernels_to_compile() -> list[str]:
+    """The kernel sources of :data:`_WARM` whose numba cache index is missing or older than the
+    source (a fresh checkout: the cache lives in ``__pycache__`` beside each source)."""
+    out = []
+    pkg = _ROOT.parent / "brace_design"
+    for rel in _WARM:
+        src = pkg / rel
+        idx = list((src.parent / "__pycache__").glob(f"{src.stem}.*.nbi"))
+        if not idx or max(p.stat().st_mtime for p in idx) < src.stat().st_mtime:
+            out.append(rel)
+    return out
+
+
+def _compile_kernels_once(config) -> None:
+    """Under ``-n N``, before the workers start: compile the numba kernels a fresh checkout has
+    not cached, one process per kernel family at once (~11 s and ~8 s of CPU), so the workers
+    load them instead of each compiling both (measured on 2 cores: ~19 s per worker)."""
+    todo = _kernels_to_compile()
+    if not todo:
+        return
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(_ROOT.parent), *filter(None, [os.environ.get("PYTHONPATH")])])}
+    procs = [subprocess.Popen([sys.executable, "-c", _WARM[rel]], env=env) for rel in todo]
+    for p in procs:
+        p.wait()        # a failure here is left for the tests to report
+
+
 _TIMES: dict = {"path": None}
 
 
@@ -90,6 +146,8 @@ def pytest_configure(config):
     parallel_controller = bool(getattr(config.option, "numprocesses", None)) and \
         not os.environ.get("PYTEST_XDIST_WORKER")
     _TIMES["path"] = None if parallel_controller else os.environ.get("BRACE_DESIGN_TEST_TIMES")
+    if parallel_controller:
+        _compile_kernels_once(config)
 
 
 def pytest_runtest_logreport(report):

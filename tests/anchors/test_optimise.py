@@ -108,9 +108,10 @@ def test_beats_the_baseline_on_a_short_trunk():
 def test_infeasible_task_space_is_diagnosed(tmp_path):
     short = ActuatorSpec("short-10", closed_length=0.14, stroke=0.010, max_force=200.0,
                          no_load_speed=0.008, joint_extra=0.032)
-    # no polish: the diagnosis and the verified edge are under test, not the search's last digits
+    # no polish, a small budget: the diagnosis and the verified edge are under test, not the
+    # search's last digits
     d = optimise_anchors(circle_rings(), short, PLANTED_TASK.scaled(1.0), requirements=PLANTED_REQ,
-                         seed=0, budget=0.1, suggest_actuators=False, baseline=False, polish=False)
+                         seed=0, budget=0.02, suggest_actuators=False, baseline=False, polish=False)
     for m in MODULES:
         assert 0.0 <= d.metrics[f"{m}.scale"] < 1.0
         diag = d.provenance["modules"][m]["diagnosis"]
