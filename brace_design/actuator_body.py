@@ -395,6 +395,7 @@ def kit_clearances(design: BraceDesign, parts, n_poses: int = 6, search: float =
     from .kinematics.stewart import leg_state
     from .kinematics.taskspace import displaced_pose, sample_task_space
     from .parts.geometry import placed
+    from .results import metric_key      # results -> prescription -> kinematics -> this module
 
     solids = []
     for p in parts.parts:
@@ -411,7 +412,7 @@ def kit_clearances(design: BraceDesign, parts, n_poses: int = 6, search: float =
         lo = design.rings[lvl_base]
         outline = outline_for(mod.actuator)
         by_level = {lvl_base: outline.without_held("base"), lvl_plat: outline.without_held("platform")}
-        sc = float(np.clip(metrics.get(f"{name}.scale", 1.0), 0.0, 1.0))
+        sc = float(np.clip(metrics.get(metric_key(name, "scale"), 1.0), 0.0, 1.0))
         T = mod.T_home[None]
         task = design.task(name)
         if n_poses > 0 and sc > 0:

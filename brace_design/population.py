@@ -31,6 +31,8 @@ from pathlib import Path
 import numpy as np
 
 from .errors import BraceDesignError
+from .prescription import AXES as REACH_AXES
+from .results import binding_column, reach_axis_key
 from .sweep.spec import DEFAULT_WIDE_TOP_K
 
 #: s.d. of ln(BMI) at a given age and sex: ANSUR II body mass has a CV of 0.16-0.17 (men and
@@ -42,7 +44,6 @@ AGE_BANDS = (("10-12", 10, 12), ("13-15", 13, 15), ("16-18", 16, 18))
 MOUNTS = ("shared", "separate")
 #: what the summary ranks a patient's designs by (best first): the prescription met, then the
 #: worst per-axis reach, then the smaller module scale
-REACH_AXES = ("x", "y", "z", "rx", "ry", "rz")
 POPULATION_FILE = "population.parquet"
 SUMMARY_FILE = "summary.html"
 
@@ -310,7 +311,7 @@ def joined_table(out: Path, patients: list[Patient], owner: dict):
         if r["case_id"] not in owner:
             continue
         p = by_index[owner[r["case_id"]]]
-        reach = [r.get(f"{m}.reach_axis.{a}") for m in ("lower", "upper") for a in REACH_AXES]
+        reach = [r.get(reach_axis_key(m, a)) for m in ("lower", "upper") for a in REACH_AXES]
         reach = [x for x in reach if x is not None and math.isfinite(x)]
         r.update(patient_index=p.index, age_band=p.age_band, bmi_percentile=p.bmi_percentile,
                  drawn_stature_percentile=p.stature_percentile,
@@ -372,7 +373,7 @@ def binding_counts(rows: list[dict]) -> dict:
         if r.get("status") != "ok":
             continue
         for m in ("lower", "upper"):
-            for c in filter(None, (r.get(f"{m}.binding") or "").split(",")):
+            for c in filter(None, (r.get(binding_column(m)) or "").split(",")):
                 out.setdefault(m, {}).setdefault(c, 0)
                 out[m][c] += 1
     return out
@@ -414,8 +415,8 @@ def _plots(rows: list[dict], shares: dict, binding: dict) -> dict:
     for ax, m in zip(axes, ("lower", "upper")):
         for k, lab in enumerate(labels):
             col = colours[k % len(colours)]
-            data = [[r[f"{m}.reach_axis.{a}"] for r in ok if design_label(r) == lab
-                     and r.get(f"{m}.reach_axis.{a}") is not None] for a in REACH_AXES]
+            data = [[r[reach_axis_key(m, a)] for r in ok if design_label(r) == lab
+                     and r.get(reach_axis_key(m, a)) is not None] for a in REACH_AXES]
             pos = np.arange(len(REACH_AXES)) + (k - (len(labels) - 1) / 2) * w
             if any(data):
                 ax.boxplot([d if d else [np.nan] for d in data], positions=pos, widths=w * 0.9,

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from .errors import BraceDesignError
-from .prescription import Prescription
+from .prescription import AXES, MODES, Prescription
 
 MODULES = ("lower", "upper")
 LEVELS = ("pelvic", "mid", "upper")
@@ -92,6 +92,59 @@ class _Result:
 # Design metrics (the optimiser's figures)
 # --------------------------------------------------------------------------------------------
 
+#: per-module figures of ``BraceDesign.metrics`` beyond :class:`ModuleMetrics`' fields: the
+#: optimum's worst 1/kappa at the baseline's scale, whether the baseline holds its own scale,
+#: and the ratio of the two worst 1/kappa at that equal scale
+EXTRA_MODULE_FIGURES = ("worst_inv_kappa_at_baseline_scale", "feasible_at_its_scale",
+                        "worst_inv_kappa_at_equal_scale")
+_OF = {"design": "", "baseline": "baseline.", "ratio": "ratio."}
+
+
+def _check_module(module: str) -> None:
+    if module not in MODULES:
+        raise KeyError(f"module {module!r} is not one of {MODULES}")
+
+
+def metric_key(module: str, name: str, of: str = "design") -> str:
+    """The ``BraceDesign.metrics`` key of module ``module``'s figure ``name``: ``"lower.scale"``
+    (of ``"design"``), ``"baseline.lower.scale"`` (``"baseline"``: the symmetric baseline's),
+    ``"ratio.lower.scale"`` (``"ratio"``: optimum / baseline). name: a :class:`ModuleMetrics`
+    field or one of :data:`EXTRA_MODULE_FIGURES`. The one place the flat names are spelt: a
+    misspelt figure is a KeyError here, not a missing key (a silent NaN) further on."""
+    _check_module(module)
+    if name not in _MODULE_FIELDS and name not in EXTRA_MODULE_FIGURES:
+        raise KeyError(f"{name!r} is not a module figure (ModuleMetrics fields, {EXTRA_MODULE_FIGURES})")
+    if of not in _OF:
+        raise KeyError(f"of={of!r} is not one of {tuple(_OF)}")
+    return f"{_OF[of]}{module}.{name}"
+
+
+def reach_key(module: str, mode: str, side: str | None = None) -> str:
+    """``"<module>.reach.<mode>"`` (fraction of the mode's amplitude reached, worse sign) or with
+    side ``"plus"`` / ``"minus"`` that sign's (``anchors.reach``); mode: a ``prescription.MODES``
+    name."""
+    _check_module(module)
+    if mode not in MODES:
+        raise KeyError(f"{mode!r} is not a prescription mode ({', '.join(MODES)})")
+    if side not in (None, "plus", "minus"):
+        raise KeyError(f"side {side!r} is not plus, minus or None")
+    return f"{module}.reach.{mode}" + (f".{side}" if side else "")
+
+
+def reach_axis_key(module: str, axis: str) -> str:
+    """``"<module>.reach_axis.<axis>"``: fraction of the prescription's semi-axis reached along
+    ``axis`` (one of ``prescription.AXES``), the worse sign."""
+    _check_module(module)
+    if axis not in AXES:
+        raise KeyError(f"{axis!r} is not an axis ({', '.join(AXES)})")
+    return f"{module}.reach_axis.{axis}"
+
+
+def binding_column(module: str) -> str:
+    """The sweep row column naming module ``module``'s binding constraints (comma-separated)."""
+    _check_module(module)
+    return f"{module}.binding"
+
 
 @dataclass(frozen=True)
 class ModuleMetrics(_Result):
@@ -139,6 +192,9 @@ class ModuleMetrics(_Result):
 
     def to_flat(self, prefix: str) -> dict[str, float]:
         return {prefix + "." + f.name: float(getattr(self, f.name)) for f in dataclasses.fields(self)}
+
+
+_MODULE_FIELDS = frozenset(f.name for f in dataclasses.fields(ModuleMetrics))
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,8 @@ import pytest
 
 from brace_design.errors import BraceDesignError
 from brace_design.io import resolve_named_scan, sha256_file
-from brace_design.results import Check, DesignMetrics, ModuleMetrics
+from brace_design.results import (Check, DesignMetrics, ModuleMetrics, binding_column, metric_key,
+                                  reach_axis_key, reach_key)
 from brace_design.stages.checks import design_checks, kit_checks
 from brace_design.results import KitSummary, Provenance, RingClearance
 
@@ -57,6 +58,29 @@ def test_missing_or_misspelt_metric_is_one_line_error():
         DesignMetrics.from_flat(flat)
     with pytest.raises(AttributeError):
         DesignMetrics.from_flat(_flat(np.random.default_rng(0))).upper.min_torso_margin  # no unit: no field
+
+
+def test_metric_keys_are_the_flat_names_and_refuse_misspellings():
+    """The key builders spell exactly the names the typed form reads and writes (the flat dict
+    above is written out by hand), and a misspelt figure, mode, axis or module is a KeyError."""
+    flat = _flat(np.random.default_rng(1))
+    built = {metric_key(m, f.name, of) for m in ("lower", "upper") for of in ("design", "baseline")
+             for f in dataclasses.fields(ModuleMetrics)}
+    built |= {metric_key(m, k, "ratio") for m in ("lower", "upper")
+              for k in ("scale", "worst_inv_kappa", "gci", "min_force_capacity_N",
+                        "worst_inv_kappa_at_equal_scale")}
+    built |= {metric_key(m, "worst_inv_kappa_at_baseline_scale") for m in ("lower", "upper")}
+    built |= {metric_key(m, "feasible_at_its_scale", "baseline") for m in ("lower", "upper")}
+    assert built == set(flat) - {"cross.min_leg_leg_margin_m", "baseline.cross.min_leg_leg_margin_m",
+                                 "optimise_time_s"}
+    assert reach_key("upper", "axial_rotation", "minus") == "upper.reach.axial_rotation.minus"
+    assert reach_axis_key("lower", "rz") == "lower.reach_axis.rz"
+    assert binding_column("upper") == "upper.binding"
+    for bad in (lambda: metric_key("lower", "scal"), lambda: metric_key("middle", "scale"),
+                lambda: metric_key("lower", "scale", "base"), lambda: reach_key("lower", "twist"),
+                lambda: reach_key("lower", "flexion", "up"), lambda: reach_axis_key("upper", "w")):
+        with pytest.raises(KeyError):
+            bad()
 
 
 def test_non_finite_values_are_null_in_json_and_nan_after():

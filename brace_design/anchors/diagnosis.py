@@ -3,11 +3,12 @@ short of its task space in plain words (which requirement fails, by how much, wh
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
 from ..model import BraceDesign, CorrectiveLoad, ModuleGeometry, TaskSpace
+from ..results import ModuleMetrics, metric_key
 from .requirements import MODULE_RINGS, Requirements, bands_near, module_wrenches, trunk_distance
 from .verify import Verification, verify_module
 
@@ -22,7 +23,7 @@ class ModuleReport:
 
     @property
     def checks_inv_min(self) -> float:
-        return self.metrics[f"{self.name}.worst_inv_kappa"]
+        return self.metrics[metric_key(self.name, "worst_inv_kappa")]
 
 
 def _claimed_poses(geom: ModuleGeometry, task: TaskSpace, scale: float) -> np.ndarray:
@@ -59,35 +60,36 @@ def _fmt_pose(q: np.ndarray, task: TaskSpace) -> str:
 
 
 def module_metrics(geom: ModuleGeometry, v: Verification, safety_factor: float) -> dict:
-    """Metrics at the verified scale, names with units."""
+    """Metrics at the verified scale (:class:`~brace_design.results.ModuleMetrics`' figures) as
+    ``BraceDesign.metrics`` keys (``results.metric_key``)."""
     ch = v.checks
     m = geom.name
     L = ch.L
-    return {
-        f"{m}.scale": v.scale,
-        f"{m}.worst_inv_kappa": float(ch.inv_kappa.min()),
-        f"{m}.gci": float(ch.inv_kappa.mean()),
-        f"{m}.min_force_capacity_N": float(ch.force_cap.min()),
-        f"{m}.min_moment_capacity_Nm": float(ch.moment_cap.min()),
-        f"{m}.max_leg_force_N": float(np.abs(ch.tau).max()),
-        f"{m}.force_limit_N": geom.actuator.max_force / safety_factor,
-        f"{m}.min_stroke_margin_m": v.worst["stroke"][0],
-        f"{m}.max_bend_rad": float(ch.bend.max()),
-        f"{m}.min_leg_leg_margin_m": v.worst["leg_leg"][0],
-        f"{m}.min_torso_margin_m": v.worst["torso"][0],
-        f"{m}.min_band_clearance_m": float(ch.band.min()) if ch.band is not None else float("inf"),
-        f"{m}.leg_length_min_m": float(L.min()),
-        f"{m}.leg_length_max_m": float(L.max()),
-        f"{m}.stroke_used_m": float((L.max(0) - L.min(0)).max()),
-        f"{m}.verified_poses": v.n_poses,
-    }
+    mm = ModuleMetrics(
+        scale=v.scale,
+        worst_inv_kappa=float(ch.inv_kappa.min()),
+        gci=float(ch.inv_kappa.mean()),
+        min_force_capacity_N=float(ch.force_cap.min()),
+        min_moment_capacity_Nm=float(ch.moment_cap.min()),
+        max_leg_force_N=float(np.abs(ch.tau).max()),
+        force_limit_N=geom.actuator.max_force / safety_factor,
+        min_stroke_margin_m=v.worst["stroke"][0],
+        max_bend_rad=float(ch.bend.max()),
+        min_leg_leg_margin_m=v.worst["leg_leg"][0],
+        min_torso_margin_m=v.worst["torso"][0],
+        min_band_clearance_m=float(ch.band.min()) if ch.band is not None else float("inf"),
+        leg_length_min_m=float(L.min()),
+        leg_length_max_m=float(L.max()),
+        stroke_used_m=float((L.max(0) - L.min(0)).max()),
+        verified_poses=v.n_poses)
+    return {metric_key(m, f.name): getattr(mm, f.name) for f in fields(mm)}
 
 
 def diagnose(geom: ModuleGeometry, task: TaskSpace, req: Requirements, trunk, wrench, load,
-             T_lower_P, bands=()) -> list[str]:
+             T_P_lower, bands=()) -> list[str]:
     """Why a module misses scale 1: each failing requirement at scale 1, by how much, where."""
     v1 = verify_module(geom, task, req, trunk, wrench, load.safety_factor, 1.0, load.stiffness,
-                       T_lower_P, bisect=False, bands=bands)
+                       T_P_lower, bisect=False, bands=bands)
     act = geom.actuator
     ch, q = v1.checks, v1.q
     out = []

@@ -20,6 +20,7 @@ import numpy as np
 from ..actuators import DEFAULT_ACTUATOR, catalogue, get_actuator
 from ..errors import DesignError
 from ..prescription import load_prescription
+from ..results import metric_key
 from ..model import ActuatorSpec, BraceDesign, CorrectiveLoad, RingSet, TaskSpace
 from .diagnosis import ModuleReport, _checks_at_scale, _claimed_poses, _failing, diagnose, module_metrics
 from .fast import ModuleProblem, objective_terms
@@ -225,16 +226,16 @@ def optimise_anchors(rings: RingSet, actuator: ActuatorSpec | str | None = None,
         base_reports = _verify_design(base_design, req, load,
                                       _fast_scales(base_design, req, load, seed))
         for m, r in base_reports.items():
-            for k, v in r.metrics.items():
-                metrics[f"baseline.{k}"] = v
+            for k, v in r.metrics.items():        # the module report's own keys, "<m>.<name>"
+                metrics["baseline." + k] = v
             prov_modules[m]["baseline_binding"] = r.verification.binding
         metrics["baseline.cross.min_leg_leg_margin_m"] = cross_module_check(
             base_design, {m: r.verification.scale for m, r in base_reports.items()}, req)["margin_m"]
         for m in MODULES:
             for k in ("scale", "worst_inv_kappa", "gci", "min_force_capacity_N"):
-                b = metrics[f"baseline.{m}.{k}"]
-                metrics[f"ratio.{m}.{k}"] = metrics[f"{m}.{k}"] / b if b > 0 else float("inf")
-            # the "at equal scale" comparison: the optimum's worst 1/kappa over the task
+                b = metrics[metric_key(m, k, "baseline")]
+                metrics[metric_key(m, k, "ratio")] = metrics[metric_key(m, k)] / b if b > 0 else float("inf")
+            # the comparison at equal scale: the optimum's worst 1/kappa over the task
             # space at the baseline's verified scale (at scale 0, the centre pose), and whether
             # the baseline holds even that (a scale-0 baseline may violate a constraint at the
             # centre itself)
@@ -242,15 +243,16 @@ def optimise_anchors(rings: RingSet, actuator: ActuatorSpec | str | None = None,
             s_b = rb.verification.scale
             ch = _checks_at_scale(design, m, req, load, s_b)
             k_opt = float(ch.inv_kappa.min())
-            metrics[f"{m}.worst_inv_kappa_at_baseline_scale"] = k_opt
-            metrics[f"baseline.{m}.feasible_at_its_scale"] = float(
+            metrics[metric_key(m, "worst_inv_kappa_at_baseline_scale")] = k_opt
+            metrics[metric_key(m, "feasible_at_its_scale", "baseline")] = float(
                 not (rb.verification.checks.margins < 0).any())
-            kb = metrics[f"baseline.{m}.worst_inv_kappa"]
-            metrics[f"ratio.{m}.worst_inv_kappa_at_equal_scale"] = k_opt / kb if kb > 0 else float("inf")
+            kb = metrics[metric_key(m, "worst_inv_kappa", "baseline")]
+            metrics[metric_key(m, "worst_inv_kappa_at_equal_scale", "ratio")] = \
+                k_opt / kb if kb > 0 else float("inf")
     if prescription is not None:
         reach, lines = design_reach(design, prescription, req)
         metrics.update(reach)
-        metrics["prescription.met"] = float(all(metrics[f"{m}.scale"] >= 1.0 for m in MODULES))
+        metrics["prescription.met"] = float(all(metrics[metric_key(m, "scale")] >= 1.0 for m in MODULES))
         for m in MODULES:
             prov_modules[m]["reach"] = lines[m]
     metrics["optimise_time_s"] = time.perf_counter() - t_start

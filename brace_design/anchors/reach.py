@@ -18,10 +18,10 @@ import numpy as np
 
 from ..kinematics.taskspace import mode_rays
 from ..model import BraceDesign
+from ..prescription import AXES
+from ..results import metric_key, reach_axis_key, reach_key
 from .requirements import MODULE_RINGS, Requirements, bands_near, module_wrenches, trunk_distance
 from .verify import check_poses
-
-AXES = ("x", "y", "z", "rx", "ry", "rz")
 
 
 def ray_reach(ok_fn, task, extremes: np.ndarray, n_grid: int = 33, n_bisect: int = 6) -> np.ndarray:
@@ -85,15 +85,15 @@ def design_reach(design: BraceDesign, prescription, req: Requirements) -> tuple[
         out = []
         for k, md in enumerate(mp.modes):
             r = float(R[:, k].min())
-            metrics[f"{m}.reach.{md.name}"] = r
-            metrics[f"{m}.reach.{md.name}.plus"] = float(R[0, k])
-            metrics[f"{m}.reach.{md.name}.minus"] = float(R[1, k])
+            metrics[reach_key(m, md.name)] = r
+            metrics[reach_key(m, md.name, "plus")] = float(R[0, k])
+            metrics[reach_key(m, md.name, "minus")] = float(R[1, k])
             units = MODES[md.name][1]
             got = " with ".join(f"+-{a * r:.{0 if u == 'mm' else 1}f} {u}" for a, u in zip(md.amplitude, units))
             want = " with ".join(f"+-{a:g} {u}" for a, u in zip(md.amplitude, units))
             out.append(f"{MODE_WORDS[md.name]} {got} of {want}" + ("" if r >= 1.0 else
                                                                   f" ({r:.0%})"))
-        S = design.metrics.get(f"{m}.scale")
+        S = design.metrics.get(metric_key(m, "scale"))
         if S is not None:
             # the modes one at a time can all be reached while a combination inside the
             # prescribed task space is not: say so
@@ -101,6 +101,6 @@ def design_reach(design: BraceDesign, prescription, req: Requirements) -> tuple[
                    "blends of modes" if task.kind == "hull" else "the prescribed task space")
             out.append(f"all modes combined ({how}) {min(S, 1.0):.0%}")
         for j, i in enumerate(ax_idx):
-            metrics[f"{m}.reach_axis.{AXES[i]}"] = float(R[:, len(mp.modes) + j].min())
+            metrics[reach_axis_key(m, AXES[i])] = float(R[:, len(mp.modes) + j].min())
         lines[m] = out
     return metrics, lines

@@ -39,6 +39,7 @@ from ..errors import DesignError, FitError, ScanError
 from ..model import ActuatorSpec, BraceDesign, CorrectiveLoad, ModuleGeometry, RingSet
 from ..mount_rules import MountRules, export_check
 from ..prescription import MODE_WORDS, MODES, Prescription, load_prescription
+from ..results import metric_key, reach_key
 from .baseline import symmetric_design
 from .fast import ModuleProblem, evaluate_chunked, objective_terms
 from .layout import LayoutOptions
@@ -186,11 +187,11 @@ def mount_rule_check(design: BraceDesign) -> str:
 
 def _value(design: BraceDesign) -> tuple[int, float]:
     """(modules at scale 1, summed objective) of a searched design."""
-    met = sum(design.metrics[f"{m}.scale"] >= 1.0 for m in MODULES)
+    met = sum(design.metrics[metric_key(m, "scale")] >= 1.0 for m in MODULES)
     v = 0.0
     for m in MODULES:
-        S = design.metrics[f"{m}.scale"]
-        v += S + LAMBDA * (design.metrics[f"{m}.worst_inv_kappa"] + (S >= 1.0))
+        S = design.metrics[metric_key(m, "scale")]
+        v += S + LAMBDA * (design.metrics[metric_key(m, "worst_inv_kappa")] + (S >= 1.0))
     return met, v
 
 
@@ -323,8 +324,8 @@ def optimise_brace(rings: RingSet, *, scan=None, prescription: Prescription | st
         rec = {"rings": _combo_words(cands, p, k, u), "ring_index": [p, k, u],
                "top_index": top.index(c),
                "actuators": [a_lo.name, a_up.name], "mounts": "shared" if shared else "separate",
-               "scale": [d.metrics[f"{m}.scale"] for m in MODULES],
-               "worst_inv_kappa": [d.metrics[f"{m}.worst_inv_kappa"] for m in MODULES],
+               "scale": [d.metrics[metric_key(m, "scale")] for m in MODULES],
+               "worst_inv_kappa": [d.metrics[metric_key(m, "worst_inv_kappa")] for m in MODULES],
                "mount_rules": mount_rule_check(d), "seed": run_seed,
                "continued": starts is not None,
                "seconds": time.perf_counter() - ts}
@@ -503,10 +504,10 @@ def _amplitude_fixes(design: BraceDesign, presc: Prescription, reach: dict, req:
     w = module_wrenches(rings, load)
     out = []
     for m in MODULES:
-        if design.metrics[f"{m}.scale"] >= 1.0:
+        if design.metrics[metric_key(m, "scale")] >= 1.0:
             continue
         mp = presc.module(m)
-        S = float(design.metrics[f"{m}.scale"])
+        S = float(design.metrics[metric_key(m, "scale")])
         if S > 0:
             # the verified scale is the largest uniform reduction the dense set holds
             ex = ", ".join(f"{MODE_WORDS[md.name]} +-{max(md.amplitude) * S:.1f}" for md in mp.modes[:2])
@@ -514,7 +515,7 @@ def _amplitude_fixes(design: BraceDesign, presc: Prescription, reach: dict, req:
                         "what": f"{m} module: lower every amplitude to {np.floor(S * 100):.0f} % "
                                 f"(e.g. {ex})", "met": True, "scale": S,
                         "evaluated": "the design's dense verification at that scale"})
-        order = sorted((reach.get(f"{m}.reach.{md.name}", 1.0), md.name) for md in mp.modes)
+        order = sorted((reach.get(reach_key(m, md.name), 1.0), md.name) for md in mp.modes)
         p = presc
         lowered = []
         for r, name in order[:3]:

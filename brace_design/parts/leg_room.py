@@ -19,6 +19,7 @@ from ..kinematics.interference import band_point_distance, outline_segments
 from ..kinematics.stewart import leg_state
 from ..kinematics.taskspace import displaced_pose, sample_task_space
 from ..model import MODULE_RINGS, BraceDesign, Ring
+from ..results import metric_key
 from .geometry import RingCurve
 from .options import PartOptions
 
@@ -33,7 +34,7 @@ def leg_poses(design: BraceDesign, module: str, n_poses: int = 24, seed: int = 0
     poses at the module's reached scale (``design.metrics["<module>.scale"]``, 1 without it)."""
     mod = design.module(module)
     metrics = design.metrics if isinstance(getattr(design, "metrics", None), dict) else {}
-    sc = float(np.clip(metrics.get(f"{module}.scale", 1.0), 0.0, 1.0))
+    sc = float(np.clip(metrics.get(metric_key(module, "scale"), 1.0), 0.0, 1.0))
     T = mod.T_home[None]
     if n_poses > 0 and sc > 0:
         task = design.task(module)

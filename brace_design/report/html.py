@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..model import MODULE_NAMES
+from ..results import metric_key
 from .search import search_section
 from .verdict import Verdict, actuator_label, check_field, verdict
 
@@ -246,7 +247,7 @@ def _design_table(design) -> str:
         f"<td class=l>{_e(actuator_label(design.module(mod).actuator.name))}</td>" for mod in MODULE_NAMES)
         + "<td></td></tr>"]
     for key, label, f, unit, nd in _METRICS:
-        vals = [m.get(f"{mod}.{key}") for mod in MODULE_NAMES]
+        vals = [m.get(metric_key(mod, key)) for mod in MODULE_NAMES]
         if all(v is None for v in vals):
             continue
         cells = "".join(f"<td>{_num(v * f if isinstance(v, (int, float)) else None, nd)}</td>" for v in vals)

@@ -15,7 +15,7 @@ import math
 
 from ..model import MODULE_NAMES
 from ..prescription import MODE_WORDS, MODES
-from ..results import Provenance
+from ..results import Provenance, metric_key, reach_axis_key, reach_key
 from .words import RING_MOVE, actuator_label, fix_result, fix_size, fix_words, move_words, pct
 
 __all__ = ["search_section", "reach_tables", "mounts_words"]
@@ -141,16 +141,17 @@ def reach_tables(design, prov_doc: dict | None = None) -> str:
                 cells.append("<td class=l>not prescribed</td><td class=l>-</td>")
                 continue
             units = MODES[name][1]
-            plus, minus = m.get(f"{mod}.reach.{name}.plus"), m.get(f"{mod}.reach.{name}.minus")
+            plus, minus = m.get(reach_key(mod, name, "plus")), m.get(reach_key(mod, name, "minus"))
             if plus is None:     # only the two-sided figure recorded
-                plus = minus = m.get(f"{mod}.reach.{name}")
+                plus = minus = m.get(reach_key(mod, name))
             cells.append(f"<td class=l>{_e(_amp(md.amplitude, units))}</td>"
                          + _cell(plus, minus, md.amplitude, units))
         rows.append(f"<tr><td class=l>{_e(MODE_WORDS[name])}</td>{''.join(cells)}</tr>")
     how = {"ellipsoid": "of the ellipsoid through the modes' extremes",
            "hull": "of every blend of the modes"}
     comb = "".join(f"<td class=l>all modes together</td><td class=l><span class="
-                   f"{'pass' if m.get(f'{mod}.scale', 0) >= 1 else 'fail'}>{pct(min(m.get(f'{mod}.scale', math.nan), 1.0))}"
+                   f"{'pass' if m.get(metric_key(mod, 'scale'), 0) >= 1 else 'fail'}>"
+                   f"{pct(min(m.get(metric_key(mod, 'scale'), math.nan), 1.0))}"
                    f"</span> {how.get(design.task(mod).kind, 'of the prescribed task space')}</td>"
                    for mod in MODULE_NAMES)
     rows.append(f"<tr><td class=l>combined</td>{comb}</tr>")
@@ -165,7 +166,7 @@ def reach_tables(design, prov_doc: dict | None = None) -> str:
            "limit.</p>")
     axis_rows = []
     for i, ax in enumerate(_AXES):
-        vals = [m.get(f"{mod}.reach_axis.{ax}") for mod in MODULE_NAMES]
+        vals = [m.get(reach_axis_key(mod, ax)) for mod in MODULE_NAMES]
         if all(v is None for v in vals):
             continue
         cells = []

@@ -13,7 +13,7 @@ import re
 from dataclasses import dataclass
 
 from ..model import MODULE_NAMES
-from ..results import Provenance
+from ..results import Provenance, metric_key
 from .words import actuator_label, best_fix, closest_alternative, fix_words, pct
 
 __all__ = ["Verdict", "verdict", "actuator_label", "check_field"]
@@ -51,7 +51,7 @@ def _closest(design, module: str) -> str:
         return ""
     rec = (design.provenance or {}).get("modules", {}).get(module, {})
     tried = rec.get("actuators_reaching_scale_1") or []
-    now = float(design.metrics.get(f"{module}.scale", 0.0))
+    now = float(design.metrics.get(metric_key(module, "scale"), 0.0))
     best = max(tried, key=lambda s: s.get("scale", 0), default=None)
     if best is None or best.get("scale", 0) <= now + 1e-9:
         return ""

@@ -20,7 +20,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from ..errors import BraceDesignError
-from ..results import DesignMetrics
+from ..results import DesignMetrics, binding_column
 from ..stages.options import OptimiseOptions
 from .spec import DEFAULT_WIDE_TOP_K
 
@@ -230,7 +230,7 @@ def run_case(case, save_design: bool = False) -> dict:
         row["min_scale"] = typed.min_scale
         for m, prov in (design.provenance.get("modules") or {}).items():
             # the constraints that stop the module's scale from growing (anchors.verify)
-            row[f"{m}.binding"] = ",".join((prov or {}).get("binding") or [])
+            row[binding_column(m)] = ",".join((prov or {}).get("binding") or [])
         if save_design:
             from ..model import to_json
             design_json = to_json(design)
