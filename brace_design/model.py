@@ -27,6 +27,8 @@ from typing import Any, Literal
 
 import numpy as np
 
+from . import defaults as D
+
 SCHEMA_VERSION = 1
 
 RingLevel = Literal["pelvic", "mid", "upper"]
@@ -99,7 +101,7 @@ class Ring:
     b: float
     band_width: float = 0.040
     thickness: float = 0.006
-    clearance: float = 0.005
+    clearance: float = D.RING_CLEARANCE
     landmark: str = ""
     fit: RingFit | None = None
 

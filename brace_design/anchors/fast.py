@@ -23,7 +23,7 @@ import numpy as np
 
 from ..actuator_body import HELD_BASE, HELD_NONE, HELD_PLATFORM, outline_for
 from ..kinematics.interference import (GOLDEN_STEPS, outline_segments, segment_band_distance,
-                                      trunk_points)
+                                      segment_distance, trunk_points)
 from ..kinematics.pose import pose_to_matrix
 from ..kinematics.taskspace import displaced_pose, sample_task_space
 from ..model import ActuatorSpec, RingSet, TaskSpace
@@ -33,24 +33,6 @@ from .requirements import MODULE_RINGS, Requirements, bands_near
 CONSTRAINTS = ("stroke", "bend", "leg_leg", "torso", "force", "band", "conditioning")
 #: Normalisers turning each margin into a dimensionless number (m, rad, fraction of force limit).
 _LENGTH_NORM = 0.02
-
-
-def segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray) -> np.ndarray:
-    """Shortest distance between segments p1-q1 and p2-q2, arrays (..., 3) -> (...) (m).
-    Clamped closest-point parameters (Ericson, Real-Time Collision Detection, 5.1.9)."""
-    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
-    a = np.einsum("...k,...k->...", d1, d1)
-    e = np.einsum("...k,...k->...", d2, d2)
-    f = np.einsum("...k,...k->...", d2, r)
-    c = np.einsum("...k,...k->...", d1, r)
-    b = np.einsum("...k,...k->...", d1, d2)
-    den = a * e - b * b
-    s = np.where(den > 1e-14 * a * e, np.clip((b * f - c * e) / np.where(den > 0, den, 1.0), 0, 1), 0.0)
-    t = (b * s + f) / e
-    s = np.where(t < 0, np.clip(-c / a, 0, 1), np.where(t > 1, np.clip((b - c) / a, 0, 1), s))
-    t = np.clip(t, 0, 1)
-    dv = p1 + d1 * s[..., None] - p2 - d2 * t[..., None]
-    return np.sqrt(np.einsum("...k,...k->...", dv, dv))
 
 
 _PAIRS = np.array([(i, j) for i in range(6) for j in range(i + 1, 6)])

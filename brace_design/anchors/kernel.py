@@ -44,7 +44,7 @@ _GOLD = 0.6180339887498949       # kinematics.interference's golden-section rati
 @njit(cache=True, nogil=True)
 def _segment_distance(p1, q1, p2, q2):
     """Shortest distance between segments p1-q1 and p2-q2 (3,) (m); the numpy path's
-    ``fast.segment_distance`` (Ericson 5.1.9), scalar."""
+    ``kinematics.interference.segment_distance`` (Ericson 5.1.9), scalar."""
     a = e = f = c = b = 0.0
     for k in range(3):
         d1 = q1[k] - p1[k]

@@ -10,6 +10,7 @@ from typing import Callable
 
 import numpy as np
 
+from .. import defaults as D
 from ..errors import DesignError
 from ..kinematics.interference import ellipse_signed_distance
 from ..model import MODULE_RINGS, CorrectiveLoad, RingSet  # noqa: F401  (MODULE_RINGS re-exported)
@@ -132,10 +133,10 @@ class Requirements:
         approximated by the rings' inner ellipses minus their clearance, interpolated in height.
     """
 
-    stroke_margin: float = 0.002
-    bend_limit: float = np.deg2rad(40.0)
-    leg_margin: float = 0.003
-    torso_margin: float = 0.005
+    stroke_margin: float = D.STROKE_MARGIN
+    bend_limit: float = D.BEND_LIMIT
+    leg_margin: float = D.LEG_MARGIN
+    torso_margin: float = D.TORSO_MARGIN
     band_margin: float | None = BAND_MARGIN
     min_inv_kappa: float | None = None
     keepouts: tuple[KeepOut, ...] = field(default_factory=default_keepouts)

@@ -27,10 +27,12 @@ of times, so the answer is precomputed on a regular grid and interpolated:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from ..errors import ScanError
+from ..io import sha256_file
 from . import sections as _sec
 from .scan import Scan, prepare_scan
 
@@ -232,9 +234,6 @@ def scan_in_patient_frame(path, source: dict) -> Scan:
     ``T_scan_patient``, which maps patient-frame points to the file's coordinates). The file must
     be the same one (same sha256); the recorded units and axes are used, so nothing is guessed.
     """
-    from pathlib import Path
-    import hashlib
-
     path = Path(path)
     if not path.is_file():
         raise ScanError(f"{path}: scan not found; pass the scan the rings were fitted to (--scan)")
@@ -242,7 +241,7 @@ def scan_in_patient_frame(path, source: dict) -> Scan:
     if want is None or "T_scan_patient" not in (source or {}):
         raise ScanMismatch("the rings do not record which scan they were fitted to (no sha256 / "
                         "T_scan_patient in rings.json); re-fit them with brace-design fit")
-    got = hashlib.sha256(path.read_bytes()).hexdigest()
+    got = sha256_file(path)
     if got != want:
         raise ScanMismatch(f"{path.name} is not the scan the rings were fitted to (sha256 {got[:12]}... "
                         f"vs {want[:12]}... in rings.json); pass that scan or re-fit the rings")

@@ -12,7 +12,6 @@ printed brace would be the patient's mirror image; see docs/architecture.md sect
 
 from __future__ import annotations
 
-import hashlib
 import io
 import warnings
 from dataclasses import dataclass, field
@@ -21,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ScanError
+from ..io import sha256_file
 from . import sections as _sec
 
 MESH_FORMATS = {".stl", ".ply", ".obj", ".off", ".glb", ".gltf", ".3mf"}
@@ -506,7 +506,7 @@ def prepare_scan(path: str | Path, *, units: str | None = None, up: str | None =
     t0 = time.perf_counter()
     path = Path(path)
     V, F, fmt = read_geometry(path)
-    sha = hashlib.sha256(path.read_bytes()).hexdigest()
+    sha = sha256_file(path)
     t1 = time.perf_counter()
     name = path.name
     info: dict = {"file": str(path), "sha256": sha, "format": fmt,

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from brace_design.actuators import get_actuator
-from brace_design.anchors.fast import ModuleProblem, segment_distance
+from brace_design.anchors.fast import ModuleProblem
 from brace_design.anchors.layout import Layout, LayoutOptions
 from brace_design.anchors.optimise import _encode_design, baseline_for, build_design
 from brace_design.anchors.requirements import (KeepOut, Requirements, bands_near, module_wrenches,
@@ -77,16 +77,6 @@ def test_hole_pitch_snaps_to_holes():
     assert np.abs(np.angle(np.exp(1j * ((np.pi - h)[:, None] - h[None])))).min(1).max() < 1e-9
 
 
-def test_segment_distance_against_brute_force():
-    p1, q1, p2, q2 = (RNG.normal(size=(100, 3)) for _ in range(4))
-    t = np.linspace(0, 1, 301)
-    a = p1[:, None] + t[None, :, None] * (q1 - p1)[:, None]
-    b = p2[:, None] + t[None, :, None] * (q2 - p2)[:, None]
-    brute = np.linalg.norm(a[:, :, None] - b[:, None], axis=-1).min(axis=(1, 2))
-    d = segment_distance(p1, q1, p2, q2)
-    assert np.all(d <= brute + 1e-12) and np.allclose(d, brute, atol=1e-2)
-
-
 def test_trunk_distance_exact_on_circles():
     from brace_design.model import Ring, RingSet
     I = np.eye(3)
@@ -139,7 +129,7 @@ def test_fast_path_agrees_with_the_kinematics_engine():
             assert np.allclose(np.sort(leg_lengths(g.p_base, g.p_platform, g.T_home)),
                                np.sort(leg_lengths(A[0], B[0], g.T_home)))
             ch = check_poses(g, prob.q, req, trunk, w[m], load.safety_factor,
-                             T_lower_P=RINGS[{"lower": "pelvic", "upper": "mid"}[m]].T_PR,
+                             T_P_lower=RINGS[{"lower": "pelvic", "upper": "mid"}[m]].T_PR,
                              bands=bands_near(RINGS, m, req.limits))
             # stroke, bend, leg-leg, force: same formulas, so equal to rounding
             for k in (0, 1, 2, 4):
