@@ -55,11 +55,11 @@ def characteristic_length(geom: ModuleGeometry) -> float:
 
 def check_poses(geom: ModuleGeometry, q: np.ndarray, req: Requirements, trunk, wrench: np.ndarray,
                 safety_factor: float, stiffness: np.ndarray | None = None,
-                T_lower_P: np.ndarray | None = None, leg_points: int = 21,
+                T_P_lower: np.ndarray | None = None, leg_points: int = 21,
                 bands: Sequence = (), details: bool = True, band_points: int = 13) -> PoseChecks:
     """All constraints of one module at displacements q (N, 6) from its home pose, computed by
     the kinematics engine (``kinematics.metrics.evaluate_module``, ``kinematics.interference``).
-    T_lower_P: (4, 4) pose of the module's lower ring in the patient frame (the torso surface
+    T_P_lower: (4, 4) pose of the module's lower ring in the patient frame (the torso surface
     distance takes patient-frame points); None = identity. bands: the rings (``model.Ring``,
     patient frame) whose bands the legs must clear (``requirements.bands_near``). Constant load: |tau| is the same for
     +w and -w; with stiffness both signs of the base load are checked. details=False skips what
@@ -88,7 +88,7 @@ def check_poses(geom: ModuleGeometry, q: np.ndarray, req: Requirements, trunk, w
     m[:, 1] = req.bend_limit - bend.max(1)
     m[:, 2] = leg_leg_min_clearance(geom, T, outline) - req.leg_margin
     dist = req.surface_distance if req.surface_distance is not None else trunk
-    T_lo = np.eye(4) if T_lower_P is None else np.asarray(T_lower_P)
+    T_lo = np.eye(4) if T_P_lower is None else np.asarray(T_P_lower)
     m[:, 3] = leg_torso_clearance(geom, T, T_lo, dist, n_points=leg_points,
                                   outline=outline).min(1) - req.torso_margin
     m[:, 4] = act.max_force / safety_factor - tau_max
@@ -135,7 +135,7 @@ BINDING_TOL = {"stroke": 0.001, "bend": np.deg2rad(1.0), "leg_leg": 0.001, "tors
 
 def verify_module(geom: ModuleGeometry, task: TaskSpace, req: Requirements, trunk, wrench,
                   safety_factor: float, claimed_scale: float = 1.0, stiffness=None,
-                  T_lower_P: np.ndarray | None = None, seed: int = 1,
+                  T_P_lower: np.ndarray | None = None, seed: int = 1,
                   bisect: bool = True, tol: float = 1.0 / 128, bands: Sequence = ()) -> Verification:
     """Check the dense set (``kinematics.taskspace.dense_samples``) at ``claimed_scale`` and find
     the largest scale at which every dense pose passes."""
@@ -144,7 +144,7 @@ def verify_module(geom: ModuleGeometry, task: TaskSpace, req: Requirements, trun
 
     def at(sc, details=True):
         q = c + (unit - c) * sc
-        return q, check_poses(geom, q, req, trunk, wrench, safety_factor, stiffness, T_lower_P,
+        return q, check_poses(geom, q, req, trunk, wrench, safety_factor, stiffness, T_P_lower,
                               bands=bands, details=details)
 
     def passes(sc) -> bool:

@@ -125,7 +125,7 @@ def test_kernel_path_agrees_with_the_kinematics_engine():
             A, B = lay.decode(x[None]).anchors[m]
             r = prob.evaluate(A, B)
             ch = check_poses(d.module(m), prob.q, req, field, w[m], load.safety_factor,
-                             T_lower_P=RINGS[MODULE_RINGS[m][0]].T_PR, band_points=7,
+                             T_P_lower=RINGS[MODULE_RINGS[m][0]].T_PR, band_points=7,
                              bands=bands_near(RINGS, m, req.limits))
             want = clip_margins(ch.margins.copy(), prob.exact_floor)
             for k in (0, 1, 2, 4):

@@ -50,7 +50,7 @@ def test_planted_circles_recover_the_symmetric_optimum(planted):
             d = symmetric_design(rings, act, separation=sep, dz_pelvic=dzp, dz_upper=dzu)
             for m in MODULES:
                 ch = check_poses(d.module(m), q, CHECK_REQ, thin_trunk, w[m], 1.5,
-                                 T_lower_P=rings[{"lower": "pelvic", "upper": "mid"}[m]].T_PR)
+                                 T_P_lower=rings[{"lower": "pelvic", "upper": "mid"}[m]].T_PR)
                 if (ch.margins >= 0).all():
                     best[m] = max(best[m], float(ch.inv_kappa.min()))
     assert all(b > 0 for b in best.values())
@@ -69,7 +69,7 @@ def test_optimum_satisfies_every_constraint_on_a_fresh_dense_set(planted):
         t = planted.task(m)
         q = dense_samples(t.scaled(t.scale * s), seed=12345)
         ch = check_poses(g, q, CHECK_REQ, thin_trunk, w[m], planted.load.safety_factor,
-                         T_lower_P=rings[{"lower": "pelvic", "upper": "mid"}[m]].T_PR)
+                         T_P_lower=rings[{"lower": "pelvic", "upper": "mid"}[m]].T_PR)
         # verification is sample-based (2 633 poses); between samples a constraint may dip by
         # a fraction of a millimetre: stroke/leg/torso 0.3 mm, bend 0.2 deg, force 0.5 N
         tol = np.array([3e-4, np.deg2rad(0.2), 3e-4, 3e-4, 0.5, 3e-4, 1e-3])  # band, kappa: off (inf)
@@ -188,7 +188,7 @@ def test_conditioning_floor_holds_on_the_dense_set():
         t = d.task(m)
         q = dense_samples(t.scaled(t.scale * s), seed=777)
         ch = check_poses(d.module(m), q, req, thin_trunk, w[m], 1.5,
-                         T_lower_P=d.rings[{"lower": "pelvic", "upper": "mid"}[m]].T_PR)
+                         T_P_lower=d.rings[{"lower": "pelvic", "upper": "mid"}[m]].T_PR)
         if s == 0.0 and (ch.margins < 0).any():
             continue  # not even the centre is feasible: nothing verified to hold
         assert d.metrics[f"{m}.worst_inv_kappa"] >= 0.2 - 1e-9
@@ -212,21 +212,21 @@ def test_conditioning_floor_binds_in_the_verification(planted):
         t = planted.task(m)
         T_lo = rings[{"lower": "pelvic", "upper": "mid"}[m]].T_PR
         free = check_poses(g, dense_samples(t, seed=1), CHECK_REQ, thin_trunk, w[m], 1.5,
-                           T_lower_P=T_lo)
+                           T_P_lower=T_lo)
         centre = check_poses(g, np.asarray(t.centre)[None], CHECK_REQ, thin_trunk, w[m], 1.5,
-                             T_lower_P=T_lo)
+                             T_P_lower=T_lo)
         k = 0.5 * (free.inv_kappa.min() + centre.inv_kappa[0])
         assert free.inv_kappa.min() < k < centre.inv_kappa[0]
         req = Requirements(keepouts=(), surface_distance=thin_trunk, min_inv_kappa=float(k),
                            band_margin=None)
-        v = verify_module(g, t, req, thin_trunk, w[m], 1.5, claimed_scale=1.0, T_lower_P=T_lo)
+        v = verify_module(g, t, req, thin_trunk, w[m], 1.5, claimed_scale=1.0, T_P_lower=T_lo)
         assert v.failures and v.failures[0][0] == "conditioning"
         assert 0.0 < v.scale < 1.0 and "conditioning" in v.binding, (m, v.scale, v.binding)
         assert v.checks.inv_kappa.min() >= k
         # just above the reported scale some dense pose breaks the floor
         c = np.asarray(t.centre)
         q = c + (dense_samples(t, seed=1) - c) * min(1.0, v.scale + 1.0 / 64)
-        above = check_poses(g, q, req, thin_trunk, w[m], 1.5, T_lower_P=T_lo)
+        above = check_poses(g, q, req, thin_trunk, w[m], 1.5, T_P_lower=T_lo)
         assert above.inv_kappa.min() < k
 
 

@@ -71,7 +71,7 @@ def test_provably_out_of_stroke(design):
     L = leg_lengths(g.p_base, g.p_platform, displaced_pose(g.T_home, q))
     assert (L[0] - L[1]).min() > ACT.stroke            # the requirement alone exceeds the stroke
     v = verify_module(g, task, REQ, thin_trunk, module_wrenches(design.rings, design.load)["lower"],
-                      1.5, 1.0, T_lower_P=design.rings.pelvic.T_PR)
+                      1.5, 1.0, T_P_lower=design.rings.pelvic.T_PR)
     assert v.scale < 1.0 and "stroke" in v.binding
     r = ray_reach(_stroke_ok(g, REQ), task, np.array([md.extreme for md in mp.modes]))
     assert r.min() < 1.0
@@ -118,5 +118,5 @@ def test_check_poses_agrees_with_stroke_only_inside(design):
     from brace_design.anchors.requirements import module_wrenches
     ch = check_poses(g, np.array([[0, 0, z, 0, 0, 0]]), REQ, thin_trunk,
                      module_wrenches(design.rings, design.load)["lower"], 1.5,
-                     T_lower_P=design.rings.pelvic.T_PR)
+                     T_P_lower=design.rings.pelvic.T_PR)
     assert (ch.margins >= 0).all()
