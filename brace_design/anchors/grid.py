@@ -12,7 +12,7 @@ from ..model import BraceDesign, CorrectiveLoad, RingSet
 from .baseline import symmetric_design
 from .fast import ModuleProblem, objective_terms
 from .layout import Layout
-from .objective import _SECOND, LAMBDA, MODULES
+from .objective import _SECOND, MODULES, module_value
 from .requirements import MODULE_RINGS, Requirements, module_wrenches, trunk_distance
 
 
@@ -49,8 +49,7 @@ def _baseline_grid(rings: RingSet, actuators: dict, tasks: dict, load: Correctiv
         B = np.stack([np.asarray(d.module(m).p_platform) for d in designs])
         t = objective_terms(probs[m], A, B)
         sec = t[_SECOND[objective]] / (actuators[m].max_force if objective == "force" else 1.0)
-        S = np.minimum(t["scale"], 1.0)
-        vals += np.where(S > 0, S + LAMBDA * (sec + (S >= 1.0)), S)
+        vals += module_value(t["scale"], sec)
     return cands, designs, vals
 
 

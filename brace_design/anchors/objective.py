@@ -126,12 +126,17 @@ class SearchProblem:
         """(P, D) -> (P,) objective to *minimise* (minus the summed module values)."""
         tot = 0.0
         for m, t in self.terms(X).items():
-            S = np.minimum(t["scale"], 1.0)
             sec = np.nan_to_num(t[_SECOND[self.objective]], nan=0.0, posinf=0.0)
-            tot = tot + np.where(S > 0, S + LAMBDA * (sec + (S >= 1.0)), S)
+            tot = tot + module_value(t["scale"], sec)
         return -tot
 
 
-def module_value(S: float, sec: float) -> float:
-    S = min(S, 1.0)
-    return S + LAMBDA * (sec + (S >= 1.0)) if S > 0 else S
+def module_value(S, sec):
+    """One module's objective value: ``S + LAMBDA * (sec + [S >= 1])`` with the scale S capped at
+    1 and ``sec`` the second criterion (worst 1/kappa for ``lex``); a module at scale 0 is worth
+    its scale alone (its conditioning at the centre pose says nothing about reach). Arrays
+    broadcast; scalars give a float. The search, the screen and the ranking of searched
+    designs all use this one formula."""
+    S = np.minimum(S, 1.0)
+    v = np.where(S > 0, S + LAMBDA * (sec + (S >= 1.0)), S)
+    return float(v) if np.ndim(v) == 0 else v

@@ -42,6 +42,7 @@ from ..prescription import MODE_WORDS, MODES, Prescription, load_prescription
 from ..results import metric_key, reach_key
 from .baseline import symmetric_design
 from .fast import ModuleProblem, evaluate_chunked, objective_terms
+from .objective import module_value
 from .layout import LayoutOptions
 from .reach import design_reach
 from .requirements import (MODULE_RINGS, MountLimits, Requirements, RingSurrogate, bands_near,
@@ -49,7 +50,6 @@ from .requirements import (MODULE_RINGS, MountLimits, Requirements, RingSurrogat
 from .verify import verify_module
 
 MODULES = ("lower", "upper")
-LAMBDA = 0.02
 #: share of one design's search done when ``optimise_anchors`` reports each step (progress)
 _STEP_SHARE = {"start": 0.0, "polish": 0.85, "verify": 0.9, "repair": 0.95}
 
@@ -162,10 +162,9 @@ def module_grid_value(rings: RingSet, m: str, act: ActuatorSpec, task, load: Cor
     A, B = layouts if layouts is not None else grid_layouts(rings, m, req.limits)
     parts = evaluate_chunked(lambda s: objective_terms(prob, A[s], B[s]), len(A), max(1, len(A) // 2),
                              threads)
-    S = np.minimum(np.concatenate([p["scale"] for p in parts]), 1.0)
+    S = np.concatenate([p["scale"] for p in parts])
     k = np.nan_to_num(np.concatenate([p["worst_inv_kappa"] for p in parts]))
-    v = np.where(S > 0, S + LAMBDA * (k + (S >= 1.0)), S)
-    return float(v.max())
+    return float(module_value(S, k).max())
 
 
 def search_limits(req: Requirements, actuators) -> MountLimits:
@@ -188,10 +187,8 @@ def mount_rule_check(design: BraceDesign) -> str:
 def _value(design: BraceDesign) -> tuple[int, float]:
     """(modules at scale 1, summed objective) of a searched design."""
     met = sum(design.metrics[metric_key(m, "scale")] >= 1.0 for m in MODULES)
-    v = 0.0
-    for m in MODULES:
-        S = design.metrics[metric_key(m, "scale")]
-        v += S + LAMBDA * (design.metrics[metric_key(m, "worst_inv_kappa")] + (S >= 1.0))
+    v = sum(module_value(design.metrics[metric_key(m, "scale")],
+                         design.metrics[metric_key(m, "worst_inv_kappa")]) for m in MODULES)
     return met, v
 
 
