@@ -81,4 +81,3 @@ def test_focus_needs_a_module_and_a_start():
         optimise_anchors(RINGS, "L16-50-150", TASK, requirements=REQ, focus="upper")
     with pytest.raises(DesignError, match="focus"):
         optimise_anchors(RINGS, "L16-50-150", TASK, requirements=REQ, focus="middle", starts=[np.zeros(3)])
-
