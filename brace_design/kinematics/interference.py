@@ -38,8 +38,8 @@ from typing import Callable
 
 import numpy as np
 
-from .. import defaults as D
 from ..actuator_body import HELD_BASE, HELD_PLATFORM, ActuatorOutline, cylinder_outline, outline_for
+from ..defaults import TORSO_MARGIN
 from ..model import MODULE_RINGS, ModuleGeometry
 from .pose import as_matrix
 from .stewart import leg_state
@@ -469,7 +469,7 @@ class InterferenceReport:
 def check_interference(geometry: ModuleGeometry, T: np.ndarray, *, trim: float | None = None,
                        T_P_lower: np.ndarray | None = None,
                        surface_distance: Callable[[np.ndarray], np.ndarray] | None = None,
-                       torso_margin: float = D.TORSO_MARGIN) -> InterferenceReport:
+                       torso_margin: float = TORSO_MARGIN) -> InterferenceReport:
     """All interference checks for poses (N, 4, 4) / (N, 6); the torso check runs when
     ``surface_distance`` (and ``T_P_lower``) are given."""
     T = as_matrix(T)
