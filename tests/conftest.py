@@ -124,7 +124,7 @@ def _kernels_to_compile() -> list[str]:
     return out
 
 
-def _compile_kernels_once(config) -> None:
+def _compile_kernels_once() -> None:
     """Under ``-n N``, before the workers start: compile the numba kernels a fresh checkout has
     not cached, one process per kernel family at once (~11 s and ~8 s of CPU), so the workers
     load them instead of each compiling both (measured on 2 cores: ~19 s per worker)."""
@@ -147,7 +147,7 @@ def pytest_configure(config):
         not os.environ.get("PYTEST_XDIST_WORKER")
     _TIMES["path"] = None if parallel_controller else os.environ.get("BRACE_DESIGN_TEST_TIMES")
     if parallel_controller:
-        _compile_kernels_once(config)
+        _compile_kernels_once()
 
 
 def pytest_runtest_logreport(report):

@@ -291,6 +291,7 @@ _THREADS_SET: list = []
 #: freed heap stays with the process
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
 ALLOCATOR_SETTINGS = {_M_TRIM_THRESHOLD: 256 << 20, _M_MMAP_THRESHOLD: 32 << 20}
+_ALLOCATOR: list = []     # [whether tune_allocator could set them], once per process
 
 
 def tune_allocator() -> bool:
@@ -304,18 +305,18 @@ def tune_allocator() -> bool:
     setting, and a Dask worker's case 107 CPU-s against 62 serial; with these settings the
     same checks ran at the default's speed. Set once per worker process, for every executor,
     so a worker on a user's cluster runs its cases as fast as the local pool."""
-    import ctypes
-    import ctypes.util
+    if not _ALLOCATOR:
+        import ctypes
+        import ctypes.util
 
-    name = ctypes.util.find_library("c")
-    try:
-        libc = ctypes.CDLL(name) if name else None
-        mallopt = libc.mallopt if libc is not None else None
-    except (OSError, AttributeError):
-        return False
-    if mallopt is None:
-        return False
-    return all(mallopt(k, v) == 1 for k, v in ALLOCATOR_SETTINGS.items())
+        name = ctypes.util.find_library("c")     # runs ldconfig: once per process
+        try:
+            mallopt = ctypes.CDLL(name).mallopt if name else None
+        except (OSError, AttributeError):
+            mallopt = None
+        _ALLOCATOR.append(mallopt is not None
+                          and all(mallopt(k, v) == 1 for k, v in ALLOCATOR_SETTINGS.items()))
+    return _ALLOCATOR[0]
 
 
 def worker_threads() -> int:
