@@ -279,11 +279,11 @@ def optimise_brace(rings: RingSet, *, scan=None, prescription: Prescription | st
             for u in range(n["upper"]):
                 lo_v = [(v, f) for (m, i, j, f), v in screen.items() if m == "lower" and i == p and j == k]
                 up_v = [(v, f) for (m, i, j, f), v in screen.items() if m == "upper" and i == k and j == u]
-                combos += [(vl + vu, p, k, u, fl, fu) for vl, fl in lo_v for vu, fu in up_v]
+                combos += [(combo_rank(vl, vu), p, k, u, fl, fu) for vl, fl in lo_v for vu, fu in up_v]
     if not combos:
         raise DesignError("no ring heights and catalogue actuator can span the rings; widen the ring "
                           "windows or add an actuator of a fitting length")
-    combos.sort(key=lambda c: -c[0])
+    combos.sort(key=lambda c: c[0], reverse=True)
     top = _diverse_top(combos, opt.top_k)
 
     # 3. full searches
@@ -443,8 +443,18 @@ def optimise_brace(rings: RingSet, *, scan=None, prescription: Prescription | st
     return dataclasses.replace(final, metrics=metrics, provenance=prov)
 
 
+def combo_rank(v_lower: float, v_upper: float) -> tuple[float, float]:
+    """Sort key (larger first) of a ring/actuator combination from its two screened module
+    values: the weaker module first, then the sum. Both modules must reach the prescription, so
+    the weaker one decides; by the sum, an easy lower module (a value above 1 on a long pelvic
+    gap) outranked the combinations whose upper module the full search could bring to scale 1:
+    on a 10-year-old's scan the sum's first choice (mid ring 24 mm down) reached 0.31 for the
+    upper module, the weaker-module choice (mid ring at the bottom of its window) 1.0."""
+    return (min(v_lower, v_upper), v_lower + v_upper)
+
+
 def _diverse_top(combos: list, k: int) -> list:
-    """The ``k`` combinations (value, p, k_mid, u, f_lo, f_up), best first, searched in full:
+    """The ``k`` combinations (rank, p, k_mid, u, f_lo, f_up), best first, searched in full:
     each new one differs from every one taken in its middle ring or its actuator pair. The
     screen ranks ring heights and actuators only roughly (symmetric layouts, a thinner trunk: on
     the example a ring pair and actuator it ranked below its top 20 for the upper module reached

@@ -9,7 +9,7 @@ import pytest
 from brace_design.actuators import catalogue
 from brace_design.anchors.optimise import optimise_anchors
 from brace_design.anchors.requirements import Requirements
-from brace_design.anchors.wide import WideOptions, families, optimise_brace
+from brace_design.anchors.wide import WideOptions, _diverse_top, combo_rank, families, optimise_brace
 from brace_design.errors import DesignError
 from brace_design.prescription import Mode, ModulePrescription, Prescription
 
@@ -56,6 +56,19 @@ def test_entry_point_delegates_and_rejects_mixed_arguments():
         optimise_anchors(circle_rings(0.17), "L16-50-150", wide=WideOptions())
     with pytest.raises(DesignError, match="mounts"):
         WideOptions(mounts="some").check()
+
+
+def test_weaker_module_decides_the_ranking():
+    """Both modules must reach the prescription: a combination whose weaker module screens
+    better ranks first, however easy the other module is (the screened values of a
+    10-year-old's scan: lower 1.02 / upper -0.27 against lower 0.47 / upper -0.22)."""
+    easy_lower = (combo_rank(1.02, -0.27), 0, 2, 1, 0, 3)
+    better_upper = (combo_rank(0.47, -0.22), 0, 0, 1, 3, 3)
+    combos = sorted([easy_lower, better_upper], key=lambda c: c[0], reverse=True)
+    assert combos[0] is better_upper
+    assert _diverse_top(combos, 1) == [better_upper]
+    # equal weaker modules: the sum breaks the tie
+    assert combo_rank(0.9, 0.2) > combo_rank(0.3, 0.2)
 
 
 def test_families_group_gears():
