@@ -29,6 +29,7 @@ the built solids show (wall thickness, STL precision, exact overlaps) is
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -182,6 +183,7 @@ class MountRules:
     min_web_room: float = 0.0
     free_cone_margin: float = float(np.deg2rad(8.0))
     default_half_angle: float = float(np.deg2rad(20.0))
+    max_standoff: float = 0.050
 
     columns = MARGIN_COLUMNS
 
@@ -201,8 +203,7 @@ class MountRules:
         tol = opts.print_tolerance
         s_max = np.sin(max_radial_tilt)
         standoff_min = _clevis_need(np.array(s_max), r, L, max_worst=True) + tol + standoff_clearance
-        f_max = max(a.max_force for a in acts)
-        lever = min(_WEB_ALLOWABLE_STRESS * _WEB_SECTION_W / f_max, opts.max_standoff)
+        lever = _lever_arm(acts, opts.max_standoff)
         standoff_max = min(opts.max_standoff, lever)
         screw = opts.screw
         access_r = access_radius(opts)
@@ -229,7 +230,18 @@ class MountRules:
                    slot_width=opts.ujoint_width,
                    pad_top=opts.print_tolerance + opts.pad_thickness,
                    spot_radius=float(spot_face_radius(opts)), pad_edge=opts.pad_edge,
-                   free_cone_margin=float(opts.free_cone_margin))
+                   free_cone_margin=float(opts.free_cone_margin),
+                   max_standoff=float(opts.max_standoff))
+
+    def carrying(self, actuators: Sequence[ActuatorSpec]) -> "MountRules":
+        """These rules for a mount whose joints carry only ``actuators``: the lever arm, standoff
+        cap and reach of their strongest force (the web is sized by the force it carries: a
+        mount holding a 45 N actuator may reach further from the band than one holding a 200 N
+        one), everything else (clevis, bolts, spacing) unchanged."""
+        lever = _lever_arm(actuators, self.max_standoff)
+        return dataclasses.replace(self, actuator="+".join(sorted({a.name for a in actuators})),
+                                   standoff_max=min(self.max_standoff, lever), dz_reach=lever,
+                                   lever_arm_max=lever)
 
     @classmethod
     def for_design(cls, design: BraceDesign, options: PartOptions | None = None) -> "MountRules":
@@ -262,6 +274,13 @@ class MountRules:
     def column(self, name: str) -> int:
         """Index of a margin column."""
         return MARGIN_COLUMNS.index(name)
+
+
+def _lever_arm(actuators: Sequence[ActuatorSpec], max_standoff: float) -> float:
+    """Largest distance (m) from the band's edge to a joint centre for a web carrying the
+    strongest of ``actuators``' peak force (section and stress above), at most ``max_standoff``."""
+    f_max = max(a.max_force for a in actuators)
+    return min(_WEB_ALLOWABLE_STRESS * _WEB_SECTION_W / f_max, max_standoff)
 
 
 def _clevis_need(s: np.ndarray, r: float, L: float, max_worst: bool = False) -> np.ndarray:
@@ -572,14 +591,21 @@ def check_mounts(rules: MountRules, design: BraceDesign, axes: dict | None = Non
                                                                  rules.free_cone_margin)
         if not mounts:
             continue
-        M = mount_rule_margins(rules, ring, theta, stand, dz, ax, beta, bolt_search=True)
+        # each mount against the rules of the actuators it carries (its lever arm); the
+        # columns between mounts (spacing, bolts) see every mount of the ring either way
+        own = [rules.carrying([design.module(j.module).actuator for j in m.joints])
+               for m in mounts]
+        M = np.zeros((len(mounts), len(MARGIN_COLUMNS)))
+        for r in dict.fromkeys(own):
+            rows = [i for i, o in enumerate(own) if o == r]
+            M[rows] = mount_rule_margins(r, ring, theta, stand, dz, ax, beta, bolt_search=True)[rows]
         if raise_on_violation and (M < -RULE_TOLERANCE).any():
             # the worst violation: the rule broken by the most, on the mount that breaks it most
             c = int(np.argmin(M.min(axis=0)))
             i = int(np.argmin(M[:, c]))
             name = MARGIN_COLUMNS[c]
             raise DesignError(f"{mounts[i].name}: breaks the mount rule {name!r} by "
-                              f"{-M[i, c] * 1e3:.1f} mm ({describe(rules, name, ring)}); "
+                              f"{-M[i, c] * 1e3:.1f} mm ({describe(own[i], name, ring)}); "
                               f"{FIXES[name]}")
         out[ring.level] = M
     return out

@@ -147,7 +147,7 @@ def module_checks(design: BraceDesign, m: str, req: Requirements, load: Correcti
     trunk = req.surface_distance or trunk_distance(rings)
     w = module_wrenches(rings, load)
     return check_poses(design.module(m), q, req, trunk, w[m], load.safety_factor, load.stiffness,
-                       rings[MODULE_RINGS[m][0]].T_PR, bands=bands_near(rings, m, req.limits))
+                       rings[MODULE_RINGS[m][0]].T_PR, bands=bands_near(rings, m, req.limits_for((m,))))
 
 
 def _checks_at_scale(design: BraceDesign, m: str, req: Requirements, load: CorrectiveLoad,

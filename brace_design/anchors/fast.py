@@ -171,7 +171,7 @@ class ModuleProblem:
         # segments that skip it: its own mounts hold them)
         self.bands = []
         lo_lvl, up_lvl = MODULE_RINGS[module]
-        for r in bands_near(rings, module, req.limits):
+        for r in bands_near(rings, module, req.limits_for((module,))):
             R = self.R_lo.T @ r.R_PR                         # ring axes in the lower ring frame
             skip = HELD_BASE if r.level == lo_lvl else HELD_PLATFORM if r.level == up_lvl else HELD_NONE
             self.bands.append((R, self.R_lo.T @ (r.p_PR - self.p_lo), r, skip))

@@ -21,14 +21,16 @@ def _baseline_grid(rings: RingSet, actuators: dict, tasks: dict, load: Correctiv
     """The classic symmetric 6-6 layouts of the baseline grid (pair separation 4-56 deg x joint
     heights, standoff 12 mm) and their fast-path objective values: (candidates, designs, values),
     candidates as (separation, dz_pelvic, dz_mid_lower, dz_mid_upper, dz_upper) (rad, m)."""
-    lim = req.limits
+    # the middle ring's joints keep to both modules' mount limits (a shared mount holds both;
+    # on separate mounts this is the stricter, still valid, choice)
+    lim = req.limits_for(MODULES)
     trunk = req.surface_distance or trunk_distance(rings)
     w = module_wrenches(rings, load)
     probs = {m: ModuleProblem(rings, m, actuators[m], tasks[m], w[m], req, trunk, load.stiffness,
                               seed=seed).with_safety(load.safety_factor) for m in MODULES}
-    Hp = rings.pelvic.band_width / 2 + lim.dz_reach
+    Hp = rings.pelvic.band_width / 2 + req.limits_for(("lower",)).dz_reach
     Hm = rings.mid.band_width / 2 + lim.dz_reach
-    Hu = rings.upper.band_width / 2 + lim.dz_reach
+    Hu = rings.upper.band_width / 2 + req.limits_for(("upper",)).dz_reach
     seps = np.deg2rad(np.arange(4.0, 57.0, 4.0))
     stand = float(np.clip(0.012, lim.standoff_min, lim.standoff_max))
     # joint heights: mid-band, the band edge facing the other ring (the actuator body then
@@ -55,7 +57,8 @@ def _baseline_grid(rings: RingSet, actuators: dict, tasks: dict, load: Correctiv
 
 def _finish_baseline(rings, actuators, tasks, load, req, cand) -> BraceDesign:
     sep, dzp, dzml, dzmu, dzu = cand
-    stand = float(np.clip(0.012, req.limits.standoff_min, req.limits.standoff_max))
+    lim = req.limits_for(MODULES)
+    stand = float(np.clip(0.012, lim.standoff_min, lim.standoff_max))
     d = symmetric_design(rings, actuators["lower"], separation=float(sep), standoff=stand,
                          task=tasks["lower"], load=load, dz_pelvic=dzp, dz_mid_lower=dzml,
                          dz_mid_upper=dzmu, dz_upper=dzu, bend_limit=req.bend_limit)

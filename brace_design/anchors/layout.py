@@ -172,6 +172,8 @@ class Layout:
             mounts += [("mid", i, (("upper", "base"),)) for i in range(6)]
         mounts += [("upper", i, (("upper", "platform"),)) for i in range(6)]
         self.mounts = mounts
+        # each mount's bounds: those of the actuators its joints carry (Requirements.limits_for)
+        self.mount_limits = [req.limits_for([mod for mod, _ in joints]) for _, _, joints in mounts]
         self.maps = {}
         for lvl in ("pelvic", "mid", "upper"):
             ring = rings[lvl]
@@ -185,6 +187,7 @@ class Layout:
         lo, hi, names = [], [], []
         for k in self.free_mounts:
             ring, leg, joints = mounts[k]
+            lim = self.mount_limits[k]
             lo.append(0.0); hi.append(1.0); names.append(f"u_{ring}_{k}")
             lo.append(lim.standoff_min); hi.append(lim.standoff_max); names.append(f"standoff_{ring}_{k}")
             H = rings[ring].band_width / 2 + lim.dz_reach
@@ -224,7 +227,6 @@ class Layout:
         """(P, D) design vectors -> joint centres (see :class:`Decoded`)."""
         X = np.atleast_2d(np.asarray(X, float))
         P = X.shape[0]
-        lim = self.req.limits
         nm = len(self.mounts)
         theta = np.zeros((P, nm))
         stand = np.zeros((P, nm))
@@ -238,6 +240,7 @@ class Layout:
             if len(joints) == 1:
                 z = [X[:, col]]; col += 1
             else:
+                lim = self.mount_limits[k]
                 H = self.rings[ring].band_width / 2 + lim.dz_reach
                 zlo = X[:, col]; frac = X[:, col + 1]; col += 2
                 zup = zlo + lim.joint_gap + frac * np.maximum(H - lim.joint_gap - zlo, 0.0)
@@ -321,9 +324,9 @@ class Layout:
         and one standoff (m); legs 3..5 must mirror legs 0..2 when ``symmetric``. For shared
         middle mounts the lower platform angle is used."""
         x = []
-        lim = self.req.limits
         for k in self.free_mounts:
             ring, leg, joints = self.mounts[k]
+            lim = self.mount_limits[k]
             mod, end = joints[0]
             x.append(self.maps[ring].u(float(theta[(mod, end)][leg])))
             x.append(float(np.clip(standoff, lim.standoff_min, lim.standoff_max)))

@@ -31,7 +31,8 @@ from .objective import LAMBDA, MODULES, OBJECTIVES, module_value
 from .pattern import SEARCH, _compass, _Focused, _run_search, _separate_starts, focus_columns
 from .problem import AnchorProblem, build_design  # noqa: F401
 from .reach import design_reach
-from .requirements import MODULE_RINGS, Requirements, bands_near, module_wrenches, torso_model_record, trunk_distance
+from .requirements import (MODULE_RINGS, Requirements, bands_near, module_wrenches, opening_keepouts,
+                           torso_model_record, trunk_distance)
 from .verify import verify_module
 from .wide import optimise_brace
 
@@ -39,8 +40,8 @@ from .wide import optimise_brace
 def check_spacing(rings: RingSet, actuators: dict, req: Requirements) -> None:
     """A ring pair no leg of the actuator can span, whatever the layout, is an error: the
     shortest possible joint-to-joint distance must be <= L_max and the longest >= L_min."""
-    lim = req.limits
     for m in MODULES:
+        lim = req.limits_for((m,))
         lo, up = (rings[lvl] for lvl in MODULE_RINGS[m])
         act = actuators[m]
         H = lo.band_width / 2 + lim.dz_reach + up.band_width / 2 + lim.dz_reach
@@ -120,6 +121,8 @@ def optimise_anchors(rings: RingSet, actuator: ActuatorSpec | str | None = None,
     t_start = time.perf_counter()
     req = requirements or Requirements()
     req.check()
+    if mount_rules is not None:
+        req = dataclasses.replace(req, keepouts=opening_keepouts(req.keepouts, rings, mount_rules))
     lay_opt = layout or LayoutOptions()
     if objective not in OBJECTIVES:
         raise DesignError(f"objective {objective!r} is not one of {', '.join(OBJECTIVES)}")
@@ -267,6 +270,8 @@ def optimise_anchors(rings: RingSet, actuator: ActuatorSpec | str | None = None,
                          "band_margin_m": req.band_margin, "min_inv_kappa": req.min_inv_kappa,
                          "keepouts": [dataclasses.asdict(k) for k in req.keepouts],
                          "limits": dataclasses.asdict(req.limits),
+                         "module_limits": None if req.module_limits is None else {
+                             m: dataclasses.asdict(lim) for m, lim in req.module_limits.items()},
                          "torso_model": torso_model_record(req)},
         "actuators": {m: a.name for m, a in actuators.items()},
         "design_vector": x.tolist(), "parameter_names": lay.names,
@@ -344,7 +349,7 @@ def _verify_design(design: BraceDesign, req: Requirements, load: CorrectiveLoad,
     for m in MODULES:
         g = design.module(m)
         T_lo = rings[MODULE_RINGS[m][0]].T_PR
-        bands = bands_near(rings, m, req.limits)
+        bands = bands_near(rings, m, req.limits_for((m,)))
         v = verify_module(g, design.task(m), req, trunk, w[m], load.safety_factor, claimed[m],
                           load.stiffness, T_lo, bands=bands)
         rep = ModuleReport(m, v, module_metrics(g, v, load.safety_factor))

@@ -56,7 +56,7 @@ def module_ok_fn(design: BraceDesign, m: str, req: Requirements):
     w = module_wrenches(rings, design.load)[m]
     g = design.module(m)
     T_lo = rings[MODULE_RINGS[m][0]].T_PR
-    bands = bands_near(rings, m, req.limits)
+    bands = bands_near(rings, m, req.limits_for((m,)))
 
     def ok(q):
         ch = check_poses(g, q, req, trunk, w, design.load.safety_factor, design.load.stiffness,

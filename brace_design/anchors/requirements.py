@@ -43,14 +43,36 @@ class KeepOut:
                        self.reason)
 
 
+#: ``KeepOut.reason`` of the arcs kept free for each ring's opening (widened to what the parts
+#: need by :func:`opening_keepouts`).
+OPENING = "anterior opening"
+
+
 def default_keepouts() -> tuple[KeepOut, ...]:
     """No mounts under the arms at the upper ring (lateral, 0 and 180 deg, +-20 deg) where the arms
     swing, and none on the anterior opening (90 deg, +-10 deg) of every ring where it is put on."""
     arms = (KeepOut("upper", 0.0, np.deg2rad(20.0), "right arm"),
             KeepOut("upper", np.pi, np.deg2rad(20.0), "left arm"))
-    opening = tuple(KeepOut(lvl, np.pi / 2, np.deg2rad(10.0), "anterior opening")
+    opening = tuple(KeepOut(lvl, np.pi / 2, np.deg2rad(10.0), OPENING)
                     for lvl in ("pelvic", "mid", "upper"))
     return arms + opening
+
+
+def opening_keepouts(keepouts: tuple[KeepOut, ...], rings: RingSet, rules) -> tuple[KeepOut, ...]:
+    """``keepouts`` with every opening arc (reason :data:`OPENING`) widened to at least what the
+    printed parts need beside it (``mount_rules.opening_keepout``: the pads' reach plus the cut's
+    half-width, for the ring's own size and the rules' clevis). Without it a layout with mounts
+    10 deg either side of anterior left no room for the opening on a child's middle ring (12
+    separate mounts): ``export`` refused it after the search had reached scale 1."""
+    from ..mount_rules import opening_keepout
+    out = []
+    for k in keepouts:
+        if k.reason == OPENING:
+            k = KeepOut(k.ring, k.centre, max(k.half_width, opening_keepout(rules, rings[k.ring],
+                                                                             centre=k.centre)),
+                        k.reason)
+        out.append(k)
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -88,6 +110,15 @@ class MountLimits:
                               f"{self.standoff_min * 1e3:.1f} mm; raise standoff_max")
         if self.dz_reach < 0:
             raise DesignError(f"mount dz_reach must be >= 0 mm, got {self.dz_reach * 1e3:.1f} mm")
+
+    def stricter(self, other: "MountLimits") -> "MountLimits":
+        """What a mount holding to both ``self`` and ``other`` may do (e.g. a shared middle
+        mount carrying both modules' actuators): the larger minimums, the smaller maximums."""
+        return MountLimits(standoff_min=max(self.standoff_min, other.standoff_min),
+                           standoff_max=min(self.standoff_max, other.standoff_max),
+                           dz_reach=min(self.dz_reach, other.dz_reach),
+                           joint_gap=max(self.joint_gap, other.joint_gap),
+                           mount_width=max(self.mount_width, other.mount_width))
 
 
 def limits_from_rules(rules) -> MountLimits:
@@ -128,7 +159,11 @@ class Requirements:
         example's upper module ends near 0.07); a floor keeps a full-reach design from going
         near-singular.
     keepouts: arcs without mounts.
-    limits: mount geometry bounds.
+    limits: mount geometry bounds (of every mount, unless ``module_limits`` is given).
+    module_limits: optional {module: MountLimits} for the mounts holding only that module's
+        joints, e.g. each sized for its own module's actuator (a 45 N actuator's mount may
+        reach further from the band than a 200 N one's: ``mount_rules``' lever arm); a mount
+        holding joints of both modules keeps to both (:meth:`limits_for`). None: ``limits``.
     surface_distance: optional torso signed-distance callable from a scan; None -> the trunk is
         approximated by the rings' inner ellipses minus their clearance, interpolated in height.
     """
@@ -141,7 +176,26 @@ class Requirements:
     min_inv_kappa: float | None = None
     keepouts: tuple[KeepOut, ...] = field(default_factory=default_keepouts)
     limits: MountLimits = field(default_factory=MountLimits)
+    module_limits: dict | None = None
     surface_distance: SurfaceDistance | None = None
+
+    def limits_for(self, modules) -> MountLimits:
+        """The limits of a mount holding joints of ``modules`` (names, e.g. ``("lower",)`` or
+        ``("lower", "upper")``): the stricter of their ``module_limits``, else ``limits``."""
+        if self.module_limits is None:
+            return self.limits
+        out = None
+        for m in dict.fromkeys(modules):
+            lim = self.module_limits[m]
+            out = lim if out is None else out.stricter(lim)
+        return out if out is not None else self.limits
+
+    @property
+    def widest_reach(self) -> float:
+        """The largest joint reach beyond a band any mount may have (m): how far above and
+        below the rings the trunk model and the band checks must look."""
+        lims = [self.limits] + list((self.module_limits or {}).values())
+        return max(lim.dz_reach for lim in lims)
 
     def check(self) -> None:
         """Raise DesignError for a zero or negative margin or limit."""
@@ -163,6 +217,13 @@ class Requirements:
             if not (0 <= k.half_width < np.pi):
                 raise DesignError(f"keep-out {k.reason or k.ring}: half width must be in [0, 180) deg")
         self.limits.check()
+        if self.module_limits is not None:
+            unknown = set(self.module_limits) - {"lower", "upper"}
+            if unknown or len(self.module_limits) != 2:
+                raise DesignError(f"module limits need exactly 'lower' and 'upper', got "
+                                  f"{sorted(self.module_limits)}")
+            for lim in self.module_limits.values():
+                lim.check()
 
 
 def module_wrenches(rings: RingSet, load: CorrectiveLoad) -> dict[str, np.ndarray]:

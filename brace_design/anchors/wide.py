@@ -99,7 +99,7 @@ def _pick_gear(members: tuple, preferred_ratio: float) -> ActuatorSpec:
 
 def _module_reachable(rings: RingSet, m: str, act: ActuatorSpec, req: Requirements) -> bool:
     """The geometric test of ``optimise.check_spacing`` for one module."""
-    lim = req.limits
+    lim = req.limits_for((m,))
     lo, up = (rings[lvl] for lvl in MODULE_RINGS[m])
     H = lo.band_width / 2 + lim.dz_reach + up.band_width / 2 + lim.dz_reach
     gap = abs(up.p_PR[2] - lo.p_PR[2])
@@ -159,12 +159,31 @@ def module_grid_value(rings: RingSet, m: str, act: ActuatorSpec, task, load: Cor
     w = module_wrenches(rings, load)[m]
     prob = ModuleProblem(rings, m, act, task, w, req, thin, load.stiffness, seed=seed
                          ).with_safety(load.safety_factor)
-    A, B = layouts if layouts is not None else grid_layouts(rings, m, req.limits)
+    A, B = layouts if layouts is not None else grid_layouts(rings, m, req.limits_for((m,)))
     parts = evaluate_chunked(lambda s: objective_terms(prob, A[s], B[s]), len(A), max(1, len(A) // 2),
                              threads)
     S = np.concatenate([p["scale"] for p in parts])
     k = np.nan_to_num(np.concatenate([p["worst_inv_kappa"] for p in parts]))
     return float(module_value(S, k).max())
+
+
+#: Weight (1/m) of a ring gap's shortfall against the actuator's shortest leg in a module's
+#: screened value when no screened layout is feasible (:func:`screen_value`).
+SHORT_GAP_WEIGHT = 10.0
+
+
+def screen_value(v: float, rings: RingSet, m: str, act: ActuatorSpec) -> float:
+    """The screened value ``v`` of module m (:func:`module_grid_value`), less
+    ``SHORT_GAP_WEIGHT`` x how far the ring gap falls short of the actuator's shortest leg
+    when no symmetric layout is feasible (``v < 0``). Below 0 the screen's violation at the task
+    centre says little about what a full search reaches: on a 10-year-old's scan the upper
+    module screened -0.21 and -0.22 on ring pairs 89 and 138 mm apart, and the full search
+    reached 0.18 on the first and 1.0 on the second, where the 134 mm legs need not lean."""
+    if v >= 0:
+        return v
+    lo, up = (rings[lvl] for lvl in MODULE_RINGS[m])
+    short = max(act.L_min - abs(up.p_PR[2] - lo.p_PR[2]), 0.0)
+    return v - SHORT_GAP_WEIGHT * short
 
 
 def search_limits(req: Requirements, actuators) -> MountLimits:
@@ -174,6 +193,22 @@ def search_limits(req: Requirements, actuators) -> MountLimits:
     if req.limits != MountLimits():
         return req.limits
     return limits_from_rules(MountRules.for_actuator(list(actuators)))
+
+
+def search_requirements(req: Requirements, a_lower: ActuatorSpec, a_upper: ActuatorSpec
+                        ) -> Requirements:
+    """``req`` with the mount bounds of a search for these two actuators: each module's mounts
+    sized for its own actuator (``module_limits``; a shared middle mount keeps to both), or the
+    caller's limits for every mount when the requirements carry non-default ones. Per module
+    because the lever arm a printed mount may have falls with the force it carries: on a
+    10-12-year-old's short upper gap the 45 N seed000-210 upper module reached scale 1 with its
+    joints up to 35 mm beyond the band, and did not when held to the 200 N lower actuator's
+    24 mm."""
+    if req.limits != MountLimits() or req.module_limits is not None:
+        return req
+    return dataclasses.replace(req, limits=search_limits(req, (a_lower, a_upper)),
+                               module_limits={"lower": search_limits(req, (a_lower,)),
+                                              "upper": search_limits(req, (a_upper,))})
 
 
 def mount_rule_check(design: BraceDesign) -> str:
@@ -199,11 +234,12 @@ def _rank(run: tuple) -> tuple:
     return (rec["mount_rules"] == "ok",) + _value(d)
 
 
-def _trunk_field(scan, cands, rings: RingSet, limits):
-    """The scan's trunk distance field over every height a leg of any candidate can reach."""
+def _trunk_field(scan, cands, rings: RingSet, dz_reach: float):
+    """The scan's trunk distance field over every height a leg of any candidate can reach
+    (joints up to ``dz_reach`` beyond a band)."""
     from ..scans.distance import trunk_distance_field
     zs = [r.p_PR[2] for lvl in cands.rings for r in cands.rings[lvl]] + [r.p_PR[2] for r in rings]
-    reach = max(r.band_width for r in rings) / 2 + limits.dz_reach + 0.02
+    reach = max(r.band_width for r in rings) / 2 + dz_reach + 0.02
     return trunk_distance_field(scan, min(zs) - reach, max(zs) + reach)
 
 
@@ -245,7 +281,8 @@ def optimise_brace(rings: RingSet, *, scan=None, prescription: Prescription | st
         from ..fitting.candidates import candidate_rings, ring_windows
         tick("rings", 0, 1, float("nan"))
         cands = candidate_rings(scan, rings, ring_windows(rings, opt.windows), opt.n_heights)
-        field = _trunk_field(scan, cands, rings, req.limits)
+        reach = max([req.widest_reach] + [search_requirements(req, a, a).widest_reach for a in acts])
+        field = _trunk_field(scan, cands, rings, reach)
         req = dataclasses.replace(req, surface_distance=field)
         ring_opts = {lvl: cands.rings[lvl] for lvl in ("pelvic", "mid", "upper")}
     else:
@@ -264,13 +301,18 @@ def optimise_brace(rings: RingSet, *, scan=None, prescription: Prescription | st
                 if r_lo.p_PR[2] + r_lo.band_width > r_up.p_PR[2]:
                     continue
                 rs = _pair_set(rings, m, r_lo, r_up)
-                ok = [f for f, (rep, _) in enumerate(fams) if _module_reachable(rs, m, rep, req)]
-                if not ok:
-                    continue
-                AB = grid_layouts(rs, m, req.limits)
-                for f in ok:
-                    screen[(m, i, j, f)] = module_grid_value(rs, m, fams[f][0], tasks[m], load, req,
-                                                             seed, AB, threads, thin)
+                layouts = {}     # by mount limits: families of one force share their layouts
+                for f, (rep, _) in enumerate(fams):
+                    # each family screened within the mounts its own force allows
+                    req_f = search_requirements(req, rep, rep)
+                    if not _module_reachable(rs, m, rep, req_f):
+                        continue
+                    lim = req_f.limits_for((m,))
+                    if lim not in layouts:
+                        layouts[lim] = grid_layouts(rs, m, lim)
+                    v = module_grid_value(rs, m, rep, tasks[m], load, req_f, seed, layouts[lim],
+                                          threads, thin)
+                    screen[(m, i, j, f)] = screen_value(v, rs, m, rep)
     t_screen = time.perf_counter() - t0 - t_cand
     combos = []
     n = {lvl: len(ring_opts[lvl]) for lvl in ring_opts}
@@ -300,7 +342,7 @@ def optimise_brace(rings: RingSet, *, scan=None, prescription: Prescription | st
         a_up = _pick_gear(fams[fu][1], pref_ratio)
         ts = time.perf_counter()
         rules = MountRules.for_actuator([a_lo, a_up])
-        req_run = dataclasses.replace(req, limits=search_limits(req, (a_lo, a_up)))
+        req_run = search_requirements(req, a_lo, a_up)
         k_run = len(runs)
 
         def inner(stage, d_done, d_total, best):
@@ -538,7 +580,7 @@ def _amplitude_fixes(design: BraceDesign, presc: Prescription, reach: dict, req:
             g = design.module(m)
             v = verify_module(g, p.task(m), req, trunk, w[m], load.safety_factor, 1.0, load.stiffness,
                               rings[MODULE_RINGS[m][0]].T_PR, bisect=True,
-                              bands=bands_near(rings, m, req.limits))
+                              bands=bands_near(rings, m, req.limits_for((m,))))
             out.append({"kind": "lower amplitudes", "module": m, "what": f"{m} module: lower "
                         + "; ".join(lowered), "met": v.scale >= 1.0, "scale": v.scale,
                         "evaluated": "this design verified on the reduced prescription (dense set)"})

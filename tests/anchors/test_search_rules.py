@@ -55,3 +55,29 @@ def test_the_search_rules_cost_nothing_without_shared_mounts():
         else:
             full = lay.mount_rule_margin(dec, rules, AXIS_RULES + ("joint_clash",))
             assert np.isfinite(got).all() and (got >= full - 1e-12).all()
+
+
+@pytest.mark.parametrize("shared", [True, False])
+def test_each_mount_is_bounded_by_its_own_modules_limits(shared):
+    """With per-module mount limits (a 45 N upper actuator beside a 200 N lower one) the search's
+    bounds are each mount's own: pelvic mounts the lower module's, upper-ring mounts the upper
+    module's, a shared middle mount the stricter of both; the encoded extremes decode to joints
+    exactly there."""
+    from brace_design.anchors.wide import search_requirements
+    lo, up = get_actuator("L16-50-150"), get_actuator("seed000-210")
+    req = search_requirements(REQ, lo, up)
+    reach = {m: req.module_limits[m].dz_reach for m in ("lower", "upper")}
+    assert reach["upper"] > reach["lower"] and req.limits == req.limits_for(("lower", "upper"))
+    lay = Layout(RINGS, LayoutOptions(shared_mid=shared), req)
+    X = np.array([lay.upper_bounds])
+    dec = lay.decode(X)
+    for k, (ring, leg, joints) in enumerate(lay.mounts):
+        if k not in lay.free_mounts:
+            continue
+        want = RINGS[ring].band_width / 2 + min(reach[mod] for mod, _ in joints)
+        top = max(dec.dz[j][0, leg] for j in joints)
+        assert top == pytest.approx(want, abs=1e-12), (ring, joints)
+    # the caller's own limits win over per-module ones
+    from brace_design.anchors.requirements import MountLimits
+    mine = Requirements(keepouts=(), limits=MountLimits(dz_reach=0.01))
+    assert search_requirements(mine, lo, up) is mine

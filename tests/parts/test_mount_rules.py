@@ -257,3 +257,42 @@ def test_margins_without_raising_report_the_violation():
     M = check_mounts(RULES, d, axes, raise_on_violation=False)
     c = MARGIN_COLUMNS.index("standoff_min")
     assert min(m[:, c].min() for m in M.values()) == pytest.approx(-0.3e-3, abs=1e-6)
+
+
+def _mixed_design(dz_beyond: float, ring: str = "upper"):
+    """The symmetric layout with a 200 N lower module (L16-50-150) and a 45 N upper one
+    (seed000-210), the joints of ``ring`` ``dz_beyond`` (m) beyond its band's edge facing the
+    other ring (their legs point away from the pad), at 12 mm standoff."""
+    from brace_design.actuators import get_actuator
+    kw = {"upper": {"dz_upper": -(W / 2 + dz_beyond)}, "pelvic": {"dz_pelvic": W / 2 + dz_beyond}}
+    d = symmetric_design(RINGS, get_actuator("L16-50-150"), standoff=0.012, **kw[ring])
+    return dataclasses.replace(d, upper=dataclasses.replace(d.upper,
+                                                            actuator=get_actuator("seed000-210")))
+
+
+def test_each_mount_keeps_to_the_lever_arm_of_the_force_it_carries():
+    """A mount's lever-arm cap is that of the actuators its own joints carry: the 45 N upper
+    module's mounts may reach further from the band than the 200 N lower module's, and a shared
+    middle mount keeps to the stronger of its two."""
+    from brace_design.actuators import get_actuator
+    strong, weak = get_actuator("L16-50-150"), get_actuator("seed000-210")
+    rules = MountRules.for_actuator([strong, weak])
+    r_weak = rules.carrying([weak])
+    assert r_weak.lever_arm_max > rules.lever_arm_max
+    assert r_weak == dataclasses.replace(MountRules.for_actuator(weak), actuator=r_weak.actuator)
+    assert rules.carrying([strong, weak]) == rules
+    # upper-ring joints beyond the strong actuator's lever arm but within the weak one's
+    o = np.sqrt((r_weak.lever_arm_max - 1e-3) ** 2 - 0.012 ** 2)
+    assert np.hypot(0.012, o) > rules.lever_arm_max
+    lever = MARGIN_COLUMNS.index("lever_arm")
+    d = _mixed_design(o, "upper")
+    M = check_mounts(MountRules.for_design(d), d, joint_axes(d), raise_on_violation=False)
+    assert M["upper"][:, lever].min() == pytest.approx(1e-3, abs=1e-4)
+    assert M["mid"][:, lever].min() > 0 and M["pelvic"][:, lever].min() > 0
+    # the same reach on the pelvic ring, whose mounts carry the 200 N actuator, breaks the rule
+    # by the difference of the two lever arms
+    d = _mixed_design(o, "pelvic")
+    M = check_mounts(MountRules.for_design(d), d, joint_axes(d), raise_on_violation=False)
+    assert M["pelvic"][:, lever].min() == pytest.approx(
+        rules.lever_arm_max - (r_weak.lever_arm_max - 1e-3), abs=1e-4)
+    assert M["upper"][:, lever].min() > 0
