@@ -114,16 +114,24 @@ def _print_frame(solid: Manifold, R: np.ndarray) -> np.ndarray:
 STL_SIMPLIFY = 1e-7
 
 
-def stl_safe(solid: Manifold) -> Manifold:
+def stl_safe(solid: Manifold, T: np.ndarray | None = None) -> Manifold:
     """``solid`` with edges shorter than :data:`STL_SIMPLIFY` collapsed (manifold3d
     ``simplify``: a subset of the vertices, no surface moved by more than that) when that keeps
-    it a closed solid of the same volume and genus; else ``solid`` (the STL check then
-    decides). Boolean unions of convex pieces that share planes can leave edges of ~10 nm that
-    float32 millimetres (an STL) cannot hold and that the mounts' jitter does not move."""
-    out = solid.simplify(STL_SIMPLIFY)
-    same = (out.status() == solid.status() and out.genus() == solid.genus()
-            and abs(out.volume() - solid.volume()) <= 1e-12)
-    return out if same else solid
+    it a closed solid of the same volume and genus and makes its STL in frame ``T`` (4, 4; see
+    ``checks.stl_round_trip_ok``) watertight; else ``solid`` (the STL check then decides).
+    Boolean unions of convex pieces that share planes can leave edges of ~10 nm that float32
+    millimetres (an STL) cannot hold and that the mounts' jitter does not move. ``simplify``
+    keeps the edges between faces of different boolean operands; when that leaves the part
+    unsafe, the operands' face ids are dropped (``as_original``) and it collapses those too (a
+    14-year-old's shared middle mount kept a 2 nm edge otherwise; the volume moved by
+    6e-5 mm^3)."""
+    for src in (solid, solid.as_original()):
+        out = src.simplify(STL_SIMPLIFY)
+        same = (out.status() == solid.status() and out.genus() == solid.genus()
+                and abs(out.volume() - solid.volume()) <= 1e-12)
+        if same and stl_round_trip_ok(out, T):
+            return out
+    return solid
 
 
 def build_mount_part(mount, ring: Ring, axes, opts: PartOptions, outer: RingCurve,
@@ -226,7 +234,7 @@ def build_parts(design: BraceDesign, options: PartOptions | None = None,
         check_manifold(p.name, p.solid)
         R = check_bed(p.name, p.solid, opts.bed)
         if not stl_round_trip_ok(p.solid, _print_frame(p.solid, R)):
-            p = dataclasses.replace(p, solid=stl_safe(p.solid))
+            p = dataclasses.replace(p, solid=stl_safe(p.solid, _print_frame(p.solid, R)))
         if checks:
             chk["volume_trimesh_m3"] = check_watertight(p.name, p.solid)
             chk["wall_p1_m"] = check_wall(p.name, p.solid, opts.min_wall)

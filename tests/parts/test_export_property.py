@@ -52,6 +52,15 @@ def test_optimised_designs_that_do_not_export_are_refused_with_the_build_s_reaso
     assert r.reason == str(e.value)
 
 
+@pytest.mark.slow
+def test_a_mount_with_an_edge_below_float_precision_still_exports():
+    """``benchmarks/feasibility.py`` (budget 1, default prescription): the M 14 y scol. design's
+    mount_mid_03 kept a 2 nm edge between two boolean operands' faces, which ``simplify`` keeps;
+    ``build.stl_safe`` drops the operands' ids and collapses it, and the kit builds."""
+    ps = build_parts(load("wide_M14_scol_shared.json"))
+    assert "mount_mid_03" in {p.name for p in ps.parts}
+
+
 def test_search_margin_with_home_axes_sees_the_shared_mount_clash():
     """The rules the search's box cannot hold, from the legs' home directions as a search
     has them: negative exactly where the parts' task-space-mean axes are (M 11's mid ring)."""
