@@ -243,7 +243,7 @@ def _design_table(design) -> str:
     if design is None:
         return ""
     m = design.metrics or {}
-    rows = [f"<tr><td class=l>actuator</td>" + "".join(
+    rows = ["<tr><td class=l>actuator</td>" + "".join(
         f"<td class=l>{_e(actuator_label(design.module(mod).actuator.name))}</td>" for mod in MODULE_NAMES)
         + "<td></td></tr>"]
     for key, label, f, unit, nd in _METRICS:

@@ -213,7 +213,7 @@ def _searched_rows(prov: Provenance) -> str:
                     f"<td class=l>{_e(s.mounts)}</td><td>{pct(lo)}</td><td>{pct(up)}</td>"
                     f"<td>{kap}</td></tr>")
     t = f" in {prov.search_time_s:.0f} s" if prov.search_time_s is not None else ""
-    return (f"<h3>Designs searched in full</h3><table id=searched><tr><th class=l>design</th>"
+    return ("<h3>Designs searched in full</h3><table id=searched><tr><th class=l>design</th>"
             "<th>ring moves (mm): pelvic / mid / upper</th><th class=l>actuators: lower / upper</th>"
             "<th class=l>middle mounts</th><th>lower reach</th><th>upper reach</th>"
             "<th>worst 1/&kappa;: lower / upper</th></tr>"

@@ -658,16 +658,20 @@ def _band_clearance(design: BraceDesign, geoms, T_mod, T_lower_ring, ring_T):
     from ..kinematics.interference import leg_band_clearance
 
     req = (design.provenance or {}).get("requirements") or {}
-    try:
-        limits = MountLimits(**req["limits"]) if isinstance(req.get("limits"), dict) else MountLimits()
-    except TypeError:
-        limits = MountLimits()
+
+    def recorded(rec):
+        try:
+            return MountLimits(**rec) if isinstance(rec, dict) else None
+        except TypeError:
+            return None
+    limits = recorded(req.get("limits")) or MountLimits()
+    per_module = req.get("module_limits") if isinstance(req.get("module_limits"), dict) else {}
     margin = req.get("band_margin_m", req.get("band_margin"))
     margin = float(margin) if isinstance(margin, (int, float)) else 0.0
     out = np.full(12, np.inf)
     for m, (name, geom, T) in enumerate(zip(MODULE_NAMES, geoms, T_mod)):
         bands = [dataclasses.replace(r, p_PR=ring_T[r.level][:3, 3], R_PR=ring_T[r.level][:3, :3])
-                 for r in bands_near(design.rings, name, limits)]
+                 for r in bands_near(design.rings, name, recorded(per_module.get(name)) or limits)]
         if bands:
             out[6 * m:6 * m + 6] = leg_band_clearance(geom, T[None], T_lower_ring[m], bands)[0]
     return (out, margin) if np.isfinite(out).any() else (None, 0.0)

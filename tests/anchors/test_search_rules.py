@@ -81,3 +81,22 @@ def test_each_mount_is_bounded_by_its_own_modules_limits(shared):
     from brace_design.anchors.requirements import MountLimits
     mine = Requirements(keepouts=(), limits=MountLimits(dz_reach=0.01))
     assert search_requirements(mine, lo, up) is mine
+
+
+def test_opening_keepouts_hold_the_arc_the_parts_need():
+    """The search keeps each ring's opening arc as wide as the parts' opening needs beside the
+    pads (``mount_rules.opening_keepout``), never narrower than asked; other keep-outs stay."""
+    from brace_design.anchors.requirements import OPENING, default_keepouts, opening_keepouts
+    from brace_design.mount_rules import opening_keepout
+    rules = MountRules.for_actuator(get_actuator("L16-50-150"))
+    keep = default_keepouts()
+    wide = opening_keepouts(keep, RINGS, rules)
+    assert len(wide) == len(keep)
+    for k0, k in zip(keep, wide):
+        if k0.reason == OPENING:
+            need = opening_keepout(rules, RINGS[k.ring], centre=k0.centre)
+            assert k.half_width == pytest.approx(max(k0.half_width, need))
+            assert (k.ring, k.centre) == (k0.ring, k0.centre)
+        else:
+            assert k == k0
+    assert any(k.half_width > k0.half_width for k0, k in zip(keep, wide))
