@@ -109,28 +109,30 @@ def _print_frame(solid: Manifold, R: np.ndarray) -> np.ndarray:
     return T
 
 
-#: Edges shorter than this (m) may be collapsed to make a part STL-safe (``stl_safe``): a
-#: tenth of a micrometre, far below print resolution.
-STL_SIMPLIFY = 1e-7
+#: Edges shorter than these (m) may be collapsed to make a part STL-safe (``stl_safe``), the
+#: smallest first: a tenth of a micrometre, then one micrometre, both far below print resolution.
+STL_SIMPLIFY = (1e-7, 1e-6)
 
 
 def stl_safe(solid: Manifold, T: np.ndarray | None = None) -> Manifold:
     """``solid`` with edges shorter than :data:`STL_SIMPLIFY` collapsed (manifold3d
-    ``simplify``: a subset of the vertices, no surface moved by more than that) when that keeps
-    it a closed solid of the same volume and genus and makes its STL in frame ``T`` (4, 4; see
-    ``checks.stl_round_trip_ok``) watertight; else ``solid`` (the STL check then decides).
-    Boolean unions of convex pieces that share planes can leave edges of ~10 nm that float32
-    millimetres (an STL) cannot hold and that the mounts' jitter does not move. ``simplify``
-    keeps the edges between faces of different boolean operands; when that leaves the part
-    unsafe, the operands' face ids are dropped (``as_original``) and it collapses those too (a
-    14-year-old's shared middle mount kept a 2 nm edge otherwise; the volume moved by
-    6e-5 mm^3)."""
-    for src in (solid, solid.as_original()):
-        out = src.simplify(STL_SIMPLIFY)
-        same = (out.status() == solid.status() and out.genus() == solid.genus()
-                and abs(out.volume() - solid.volume()) <= 1e-12)
-        if same and stl_round_trip_ok(out, T):
-            return out
+    ``simplify``: a subset of the vertices, no surface moved by more than the tolerance) when
+    that keeps it a closed solid of the same genus and volume (to 1e-6 of it) and makes its STL
+    in frame ``T`` (4, 4; see ``checks.stl_round_trip_ok``) watertight; else ``solid`` (the STL
+    check then decides). Boolean unions of convex pieces that share planes can leave edges of
+    ~10 nm that float32 millimetres (an STL) cannot hold and that the mounts' jitter does not
+    move. ``simplify`` keeps the edges between faces of different boolean operands; when that
+    leaves the part unsafe, the operands' face ids are dropped (``as_original``) and it collapses
+    those too, at the smallest tolerance that works (a 14-year-old's shared middle mount kept a
+    2 nm edge otherwise; its volume moved by 6e-5 mm^3)."""
+    vol = solid.volume()
+    for tol in STL_SIMPLIFY:
+        for src in (solid, solid.as_original()):
+            out = src.simplify(tol)
+            same = (out.status() == solid.status() and out.genus() == solid.genus()
+                    and abs(out.volume() - vol) <= 1e-6 * vol)
+            if same and stl_round_trip_ok(out, T):
+                return out
     return solid
 
 

@@ -53,12 +53,16 @@ def test_optimised_designs_that_do_not_export_are_refused_with_the_build_s_reaso
 
 
 @pytest.mark.slow
-def test_a_mount_with_an_edge_below_float_precision_still_exports():
-    """``benchmarks/feasibility.py`` (budget 1, default prescription): the M 14 y scol. design's
-    mount_mid_03 kept a 2 nm edge between two boolean operands' faces, which ``simplify`` keeps;
-    ``build.stl_safe`` drops the operands' ids and collapses it, and the kit builds."""
-    ps = build_parts(load("wide_M14_scol_shared.json"))
-    assert "mount_mid_03" in {p.name for p in ps.parts}
+@pytest.mark.parametrize("file, part", [("wide_M14_scol_shared.json", "mount_mid_03"),
+                                        ("wide_F16_ellipsoid_shared.json", "mount_mid_00")])
+def test_a_mount_with_an_edge_below_float_precision_still_exports(file, part):
+    """``benchmarks/feasibility.py`` (budget 1): the M 14 y scol. design (default prescription)
+    and the F 16 y design (``ellipsoid``) each had a middle mount whose STL kept an edge below
+    float precision between two boolean operands' faces, which ``simplify`` keeps at 0.1 um;
+    ``build.stl_safe`` drops the operands' ids and collapses it (F 16 y: at 1 um), and the kit
+    builds."""
+    ps = build_parts(load(file))
+    assert part in {p.name for p in ps.parts}
 
 
 def test_search_margin_with_home_axes_sees_the_shared_mount_clash():
