@@ -153,6 +153,8 @@ class MountRules:
         docs/parts.md.
     free_cone_margin: half-angle added to a leg's largest bend to size its free cone (rad).
     default_half_angle: free-cone half-angle assumed when only the axes are given (rad).
+    max_standoff: the printed mount's largest joint distance from the band
+        (``PartOptions.max_standoff``), the cap of every lever arm (:meth:`carrying`).
     """
 
     actuator: str
@@ -245,7 +247,8 @@ class MountRules:
 
     @classmethod
     def for_design(cls, design: BraceDesign, options: PartOptions | None = None) -> "MountRules":
-        """Rules for a whole design: the strongest of its two modules' actuators."""
+        """Rules for a whole design: the strongest of its two modules' actuators
+        (:func:`check_mounts` holds each mount to :meth:`carrying` its own actuators)."""
         opts = options or PartOptions()
         return cls.for_actuator([design.lower.actuator, design.upper.actuator], opts.fastener, opts)
 
