@@ -114,26 +114,33 @@ def _print_frame(solid: Manifold, R: np.ndarray) -> np.ndarray:
 STL_SIMPLIFY = (1e-7, 1e-6)
 
 
-def stl_safe(solid: Manifold, T: np.ndarray | None = None) -> Manifold:
-    """``solid`` with edges shorter than :data:`STL_SIMPLIFY` collapsed (manifold3d
+def stl_safe(solid: Manifold, T: np.ndarray | None = None, drop_ids: bool = False) -> Manifold:
+    """``solid`` with edges shorter than ``STL_SIMPLIFY[0]`` collapsed (manifold3d
     ``simplify``: a subset of the vertices, no surface moved by more than the tolerance) when
-    that keeps it a closed solid of the same genus and volume (to 1e-6 of it) and makes its STL
-    in frame ``T`` (4, 4; see ``checks.stl_round_trip_ok``) watertight; else ``solid`` (the STL
-    check then decides). Boolean unions of convex pieces that share planes can leave edges of
-    ~10 nm that float32 millimetres (an STL) cannot hold and that the mounts' jitter does not
-    move. ``simplify`` keeps the edges between faces of different boolean operands; when that
-    leaves the part unsafe, the operands' face ids are dropped (``as_original``) and it collapses
-    those too, at the smallest tolerance that works (a 14-year-old's shared middle mount kept a
-    2 nm edge otherwise; its volume moved by 6e-5 mm^3)."""
+    that keeps it a closed solid of the same volume and genus; else ``solid`` (the STL check
+    then decides). Boolean unions of convex pieces that share planes can leave edges of ~10 nm
+    that float32 millimetres (an STL) cannot hold and that the mounts' jitter does not move.
+
+    ``simplify`` keeps the edges between faces of different boolean operands. ``drop_ids``
+    (the last resort, once the part is final): when that leaves its STL in frame ``T`` (4, 4;
+    ``checks.stl_round_trip_ok``) unsafe, the operands' face ids (``original_id``: the pin and
+    bolt holes' faces) are dropped (``as_original``) and it collapses those too, at the
+    smallest tolerance of :data:`STL_SIMPLIFY` that makes the STL safe with the volume kept to
+    1e-6 of it (a 14-year-old's shared middle mount kept a 2 nm edge otherwise; its volume
+    moved by 6e-5 mm^3)."""
     vol = solid.volume()
+    out = solid.simplify(STL_SIMPLIFY[0])
+    plain = out if (out.status() == solid.status() and out.genus() == solid.genus()
+                    and abs(out.volume() - vol) <= 1e-12) else solid
+    if not drop_ids or stl_round_trip_ok(plain, T):
+        return plain
+    bare = solid.as_original()
     for tol in STL_SIMPLIFY:
-        for src in (solid, solid.as_original()):
-            out = src.simplify(tol)
-            same = (out.status() == solid.status() and out.genus() == solid.genus()
-                    and abs(out.volume() - vol) <= 1e-6 * vol)
-            if same and stl_round_trip_ok(out, T):
-                return out
-    return solid
+        out = bare.simplify(tol)
+        if (out.status() == solid.status() and out.genus() == solid.genus()
+                and abs(out.volume() - vol) <= 1e-6 * vol and stl_round_trip_ok(out, T)):
+            return out
+    return plain
 
 
 def build_mount_part(mount, ring: Ring, axes, opts: PartOptions, outer: RingCurve,
@@ -236,7 +243,7 @@ def build_parts(design: BraceDesign, options: PartOptions | None = None,
         check_manifold(p.name, p.solid)
         R = check_bed(p.name, p.solid, opts.bed)
         if not stl_round_trip_ok(p.solid, _print_frame(p.solid, R)):
-            p = dataclasses.replace(p, solid=stl_safe(p.solid, _print_frame(p.solid, R)))
+            p = dataclasses.replace(p, solid=stl_safe(p.solid, _print_frame(p.solid, R), drop_ids=True))
         if checks:
             chk["volume_trimesh_m3"] = check_watertight(p.name, p.solid)
             chk["wall_p1_m"] = check_wall(p.name, p.solid, opts.min_wall)
