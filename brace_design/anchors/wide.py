@@ -291,6 +291,8 @@ def optimise_brace(rings: RingSet, *, scan=None, prescription: Prescription | st
 
     # 2. screening per module
     fams = families(acts)
+    # each family screened within the mounts its own force allows
+    fam_req = [search_requirements(req, rep, rep) for rep, _ in fams]
     screen = {}
     tick("screen", 0, 1, float("nan"))
     thin = _slack_trunk(req.surface_distance, rings) if req.surface_distance is not None else None
@@ -303,8 +305,7 @@ def optimise_brace(rings: RingSet, *, scan=None, prescription: Prescription | st
                 rs = _pair_set(rings, m, r_lo, r_up)
                 layouts = {}     # by mount limits: families of one force share their layouts
                 for f, (rep, _) in enumerate(fams):
-                    # each family screened within the mounts its own force allows
-                    req_f = search_requirements(req, rep, rep)
+                    req_f = fam_req[f]
                     if not _module_reachable(rs, m, rep, req_f):
                         continue
                     lim = req_f.limits_for((m,))
