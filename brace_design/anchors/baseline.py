@@ -29,6 +29,25 @@ def symmetric_angles(phase: float, separation: float) -> tuple[np.ndarray, np.nd
     return np.mod(base, 2 * np.pi), np.mod(plat, 2 * np.pi)
 
 
+def symmetric_anchors(rings: RingSet, phase: float, separation: float, standoff: float,
+                      dz_pelvic: float, dz_mid_lower: float, dz_mid_upper: float, dz_upper: float):
+    """The joint centres of :func:`symmetric_design` without building the design (the screen
+    of the wider search needs only these): ({module: (A (6, 3), B (6, 3))} in each module's
+    ring frames (m), (base, platform, upper base, upper platform) angles (6,) rad)."""
+    base_ang, plat_ang = symmetric_angles(phase, separation)
+    # Upper module: its base joints share the middle ring's mounts with the lower module's
+    # platform joints, so its base angles are those angles; its pairs are centred 60 deg on.
+    up_base_ang, up_plat_ang = symmetric_angles(phase + np.pi / 3, separation)
+    # symmetric_angles(phase + 60) yields base angles = the lower module's platform set.
+    pel, mid, upr = rings.pelvic, rings.mid, rings.upper
+    rad = lambda ring: ring.thickness + standoff  # noqa: E731  joint centre outside the band
+    anchors = {"lower": (pel.point(base_ang, rad(pel), dz_pelvic),
+                         mid.point(plat_ang, rad(mid), dz_mid_lower)),
+               "upper": (mid.point(up_base_ang, rad(mid), dz_mid_upper),
+                         upr.point(up_plat_ang, rad(upr), dz_upper))}
+    return anchors, (base_ang, plat_ang, up_base_ang, up_plat_ang)
+
+
 def symmetric_design(rings: RingSet, actuator: ActuatorSpec | None = None,
                      phase: float = np.deg2rad(90.0), separation: float = np.deg2rad(24.0),
                      standoff: float = 0.012, task: TaskSpace | None = None,
@@ -43,20 +62,12 @@ def symmetric_design(rings: RingSet, actuator: ActuatorSpec | None = None,
     joints (default: the band's upper edge), upper-ring platform joints. ``anchors.baseline_for``
     tunes separation and heights for a given actuator."""
     actuator = actuator or get_actuator(DEFAULT_ACTUATOR)
-    base_ang, plat_ang = symmetric_angles(phase, separation)
-    # Upper module: its base joints share the middle ring's mounts with the lower module's
-    # platform joints, so its base angles are those angles; its pairs are centred 60 deg on.
-    up_base_ang, up_plat_ang = symmetric_angles(phase + np.pi / 3, separation)
-    # symmetric_angles(phase + 60) yields base angles = the lower module's platform set.
-    pel, mid, upr = rings.pelvic, rings.mid, rings.upper
-    rad = lambda ring: ring.thickness + standoff  # noqa: E731  joint centre outside the band
-    h_mid = mid.band_width / 2
+    h_mid = rings.mid.band_width / 2
     dz_ml = -h_mid if dz_mid_lower is None else dz_mid_lower
     dz_mu = +h_mid if dz_mid_upper is None else dz_mid_upper
-    a_lo = pel.point(base_ang, rad(pel), dz_pelvic)
-    b_lo = mid.point(plat_ang, rad(mid), dz_ml)
-    a_up = mid.point(up_base_ang, rad(mid), dz_mu)
-    b_up = upr.point(up_plat_ang, rad(upr), dz_upper)
+    anchors, (base_ang, plat_ang, up_base_ang, up_plat_ang) = symmetric_anchors(
+        rings, phase, separation, standoff, dz_pelvic, dz_ml, dz_mu, dz_upper)
+    (a_lo, b_lo), (a_up, b_up) = anchors["lower"], anchors["upper"]
     extra = {} if bend_limit is None else {"bend_limit": bend_limit}
     lower = ModuleGeometry("lower", a_lo, b_lo, rings.T_lower_upper("lower"), actuator, **extra)
     upper = ModuleGeometry("upper", a_up, b_up, rings.T_lower_upper("upper"), actuator, **extra)

@@ -40,7 +40,7 @@ from ..model import ActuatorSpec, BraceDesign, CorrectiveLoad, ModuleGeometry, R
 from ..mount_rules import MountRules, export_check
 from ..prescription import MODE_WORDS, MODES, Prescription, load_prescription
 from ..results import metric_key, reach_key
-from .baseline import symmetric_design
+from .baseline import symmetric_anchors
 from .fast import ModuleProblem, evaluate_chunked, objective_terms
 from .objective import module_value
 from .layout import LayoutOptions
@@ -120,11 +120,12 @@ def grid_layouts(rings: RingSet, m: str, limits) -> tuple[np.ndarray, np.ndarray
     for dlo in (lo.band_width / 2, 0.0, -H_lo):
         for dup in (-up.band_width / 2, 0.0, H_up):
             for sep in np.deg2rad(np.arange(12.0, 49.0, 12.0)):
-                kw = ({"dz_pelvic": dlo, "dz_mid_lower": dup} if m == "lower"
-                      else {"dz_mid_upper": dlo, "dz_upper": dup, "dz_mid_lower": dlo - limits.joint_gap})
-                g = symmetric_design(rings, None, separation=float(sep), standoff=stand, **kw).module(m)
-                A.append(np.asarray(g.p_base))
-                B.append(np.asarray(g.p_platform))
+                # the heights of symmetric_design's keywords; only module m's joints are used
+                dz = ((dlo, dup, 0.0, 0.0) if m == "lower"
+                      else (0.0, dlo - limits.joint_gap, dlo, dup))
+                a, b = symmetric_anchors(rings, np.deg2rad(90.0), float(sep), stand, *dz)[0][m]
+                A.append(a)
+                B.append(b)
     return np.stack(A), np.stack(B)
 
 

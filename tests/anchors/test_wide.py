@@ -111,3 +111,27 @@ def test_stage_options_build_the_wide_options(tmp_path):
     w = OptimiseOptions(actuator="L16-100-150", separate_mounts=True).wide()
     assert {a.name for a in w.actuators} == {"L16-100-150"} and w.mounts == "separate"
     assert OptimiseOptions().wide().actuators is None     # the catalogue
+
+
+@pytest.mark.parametrize("module", ["lower", "upper"])
+def test_screen_layouts_are_the_symmetric_designs_joints(module):
+    """The screen's layouts (``grid_layouts``, built from ``baseline.symmetric_anchors`` without
+    a design) are exactly the joints of the symmetric designs they stand for."""
+    import numpy as np
+
+    from brace_design.anchors.baseline import symmetric_design
+    from brace_design.anchors.requirements import MODULE_RINGS, MountLimits
+    from brace_design.anchors.wide import grid_layouts
+    rings, lim = circle_rings(0.17), MountLimits()
+    A, B = grid_layouts(rings, module, lim)
+    lo, up = (rings[lvl] for lvl in MODULE_RINGS[module])
+    k = 0
+    for dlo in (lo.band_width / 2, 0.0, -(lo.band_width / 2 + lim.dz_reach)):
+        for dup in (-up.band_width / 2, 0.0, up.band_width / 2 + lim.dz_reach):
+            for sep in np.deg2rad(np.arange(12.0, 49.0, 12.0)):
+                kw = ({"dz_pelvic": dlo, "dz_mid_lower": dup} if module == "lower" else
+                      {"dz_mid_upper": dlo, "dz_upper": dup, "dz_mid_lower": dlo - lim.joint_gap})
+                g = symmetric_design(rings, separation=float(sep), standoff=0.012, **kw).module(module)
+                assert np.array_equal(A[k], g.p_base) and np.array_equal(B[k], g.p_platform)
+                k += 1
+    assert k == len(A)
