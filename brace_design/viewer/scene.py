@@ -282,7 +282,7 @@ def torso_check(design: BraceDesign, scan: ScanGeometry | None = None) -> tuple[
       full-resolution scan re-read by ``scans.distance.scan_in_patient_frame``: the optimiser's
       exact input) or else from the displayed mesh (with a note when the figures may differ).
     * No mesh scan: no check (None), with a note."""
-    from ..anchors.requirements import MountLimits, scan_trunk_distance, trunk_distance
+    from ..anchors.requirements import scan_trunk_distance, trunk_distance
     from ..errors import BraceDesignError
 
     rec = design_torso_model(design)
@@ -307,10 +307,7 @@ def torso_check(design: BraceDesign, scan: ScanGeometry | None = None) -> tuple[
     if kind and kind != SCAN_FIELD_KIND:
         notes.append(f"the design's torso model ({kind}) cannot be rebuilt here; the leg-torso "
                      "figure uses the scan's trunk distance field instead")
-    try:
-        limits = MountLimits(**req["limits"]) if isinstance(req.get("limits"), dict) else None
-    except TypeError:
-        limits = None
+    limits = _recorded_limits(req.get("limits"))
     spacing = float(rec.get("spacing_m", 0.004))
     full = scan.patient_scan is not None
     candidates = [scan.patient_scan] if full else [_scan_from_geometry(scan)]
@@ -650,6 +647,16 @@ def pose_view(design: BraceDesign, pose: BracePose | None = None,
                     tuple(bool(x) for x in clash))
 
 
+def _recorded_limits(rec):
+    """The ``anchors.requirements.MountLimits`` a design's provenance records (a dict of its
+    fields), or None when absent or from another version."""
+    from ..anchors.requirements import MountLimits
+    try:
+        return MountLimits(**rec) if isinstance(rec, dict) else None
+    except TypeError:
+        return None
+
+
 def _band_clearance(design: BraceDesign, geoms, T_mod, T_lower_ring, ring_T):
     """(12,) leg body to ring band clearance (m) at a pose and the required clearance (m): the
     bands each module's legs can reach (``bands_near`` with the design's recorded mount limits,
@@ -658,20 +665,14 @@ def _band_clearance(design: BraceDesign, geoms, T_mod, T_lower_ring, ring_T):
     from ..kinematics.interference import leg_band_clearance
 
     req = (design.provenance or {}).get("requirements") or {}
-
-    def recorded(rec):
-        try:
-            return MountLimits(**rec) if isinstance(rec, dict) else None
-        except TypeError:
-            return None
-    limits = recorded(req.get("limits")) or MountLimits()
+    limits = _recorded_limits(req.get("limits")) or MountLimits()
     per_module = req.get("module_limits") if isinstance(req.get("module_limits"), dict) else {}
     margin = req.get("band_margin_m", req.get("band_margin"))
     margin = float(margin) if isinstance(margin, (int, float)) else 0.0
     out = np.full(12, np.inf)
     for m, (name, geom, T) in enumerate(zip(MODULE_NAMES, geoms, T_mod)):
         bands = [dataclasses.replace(r, p_PR=ring_T[r.level][:3, 3], R_PR=ring_T[r.level][:3, :3])
-                 for r in bands_near(design.rings, name, recorded(per_module.get(name)) or limits)]
+                 for r in bands_near(design.rings, name, _recorded_limits(per_module.get(name)) or limits)]
         if bands:
             out[6 * m:6 * m + 6] = leg_band_clearance(geom, T[None], T_lower_ring[m], bands)[0]
     return (out, margin) if np.isfinite(out).any() else (None, 0.0)
